@@ -1,0 +1,1 @@
+"""PPO for vectorized torch environments (installed as ``warp_physdiff.policy``)."""

@@ -1,0 +1,1 @@
+"""One module per ``warp-physdiff`` subcommand; each defines ``register(subparsers)``."""
