@@ -23,7 +23,8 @@ from . import skeleton
 from .geometry import Geom, GeomType, default_geoms, geom_mass_inertia
 from ..motion import rotations as rot
 
-__all__ = ["JOINT_DEFAULTS", "BodyParams", "BodySpec", "build_body", "default_body"]
+__all__ = ["JOINT_DEFAULTS", "DEFAULT_ARMATURE", "BodyParams", "BodySpec", "build_body", "default_body",
+           "scale_for_height"]
 
 # name: (kp, kd, torque limit, per-axis range in degrees about our (X, Y, Z) axes)
 # PHC's hinge axes are Y-up (x, y, z); ours are (X, Y, Z) = (z_yup, x_yup, y_yup).
@@ -144,6 +145,15 @@ class BodySpec:
             low = min(low, c[2] - geom_extent_z(g))
         return float(low)
 
+    def highest_rest_point(self) -> float:
+        """Height [m] of the highest geometry point above the pelvis in the rest pose."""
+        pos = self.rest_joint_positions()
+        return float(max(pos[g.body][2] + g.pos[2] + geom_extent_z(g) for g in self.geoms))
+
+    def standing_height(self) -> float:
+        """Height [m] of the rest pose from the lowest to the highest geometry point (soles to crown)."""
+        return self.highest_rest_point() - self.lowest_rest_point()
+
 
 def geom_extent_z(g: Geom) -> float:
     """Half height along world Z of a geom whose body frame is world aligned [m]."""
@@ -187,6 +197,14 @@ def build_body(params: BodyParams | None = None, offsets: np.ndarray | None = No
     p = params or BodyParams()
     if not (np.isfinite(p.scale) and p.scale > 0):
         raise ValueError(f"BodyParams.scale: expected a positive number, got {p.scale!r}")
+    for field_name in ("density_scale", "kp_scale", "kd_scale"):
+        v = getattr(p, field_name)
+        if not (np.isfinite(v) and v > 0):
+            raise ValueError(f"BodyParams.{field_name}: expected a positive number, got {v!r}")
+    for field_name in ("friction", "joint_damping", "armature"):
+        v = getattr(p, field_name)
+        if not (np.isfinite(v) and v >= 0):
+            raise ValueError(f"BodyParams.{field_name}: expected a number >= 0, got {v!r}")
     names = skeleton.SMPL_JOINT_NAMES
     for key, s in p.segment_scale.items():
         if key not in names or key == "Pelvis":
@@ -257,3 +275,15 @@ def _stretch_geom(g: Geom, segment: np.ndarray, s: float) -> Geom:
 def default_body() -> BodySpec:
     """The default humanoid (SMPL neutral mean shape, symmetric), built once."""
     return build_body()
+
+
+def scale_for_height(height: float, params: BodyParams | None = None) -> float:
+    """The :attr:`BodyParams.scale` that makes the body of ``params`` stand ``height`` metres tall.
+
+    Standing height is :meth:`BodySpec.standing_height` (soles to crown in the rest pose); it is
+    proportional to the scale, so ``replace(params, scale=scale_for_height(h, params))`` is exact.
+    """
+    if not (np.isfinite(height) and height > 0):
+        raise ValueError(f"height: expected a positive number [m], got {height!r}")
+    base = build_body(replace(params or BodyParams(), scale=1.0))
+    return float(height) / base.standing_height()
