@@ -31,3 +31,9 @@ def test_reference_table_and_mass_bounds(shared_dir):
     assert 70.0 < ref < 74.0  # the reference itself is the ~72 kg of PHYSDIFF.md
     for r in rows:
         assert abs(r.mass_error) < 0.30, r.name
+
+
+def test_documented_height_is_measured():
+    from warp_physdiff.body.spec import default_body
+
+    assert f"{default_body().standing_height():.3f} m" in DOC.read_text()

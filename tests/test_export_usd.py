@@ -54,7 +54,8 @@ def test_file_is_valid_and_has_the_prims(tmp_path, suffix):
     assert joints[sk.SMPL_JOINT_NAMES.index("L_Knee")] == "Pelvis/L_Hip/L_Knee"
     assert UsdSkel.Topology(joints).Validate()[0]
     anim = UsdSkel.Animation(stage.GetPrimAtPath("/World/walk/Animation"))
-    assert len(anim.GetRotationsAttr().GetTimeSamples()) == 12
+    for attr in (anim.GetRotationsAttr(), anim.GetTranslationsAttr(), anim.GetScalesAttr()):
+        assert attr.GetTimeSamples() == [float(t) for t in range(12)]
     assert UsdSkel.BindingAPI(skel.GetPrim()).GetAnimationSourceRel().GetTargets() == [anim.GetPath()]
     meshes = [p for p in stage.Traverse() if p.IsA(UsdGeom.Mesh)]
     assert len(meshes) == 2 * 24

@@ -257,11 +257,14 @@ def export_usd(motions: Motion | Sequence[Motion], path: str | os.PathLike,
         quat_xyzw = rot.wxyz_to_xyzw(rot.quat_normalize(m.joint_quat)).astype(np.float32)
         t_attr = anim.CreateTranslationsAttr()
         r_attr = anim.CreateRotationsAttr()
+        s_attr = anim.CreateScalesAttr()
+        ones = Vt.Vec3hArray.FromNumpy(np.ones((skeleton.NUM_JOINTS, 3), np.float16))
+        # every attribute gets the same time samples: some importers (Blender) expect that
         for t in range(m.num_frames):
             tc = Usd.TimeCode(float(t))
             t_attr.Set(Vt.Vec3fArray.FromNumpy(trans[t].astype(np.float32)), tc)
             r_attr.Set(Vt.QuatfArray.FromNumpy(np.ascontiguousarray(quat_xyzw[t])), tc)
-        anim.CreateScalesAttr().Set(Vt.Vec3hArray.FromNumpy(np.ones((skeleton.NUM_JOINTS, 3), np.float16)))
+            s_attr.Set(ones, tc)
 
         UsdSkel.BindingAPI.Apply(skel.GetPrim()).CreateAnimationSourceRel().SetTargets([anim.GetPath()])
         UsdSkel.BindingAPI.Apply(skel_root.GetPrim()).CreateSkeletonRel().SetTargets([skel.GetPath()])
