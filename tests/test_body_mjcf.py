@@ -65,8 +65,14 @@ def test_mujoco_compiles_same_mass_and_inertia():
 
 def test_actuators_and_excludes_compile():
     spec = default_body()
-    m = mujoco.MjModel.from_xml_string(to_mjcf(spec, actuators=True, contact_excludes=PHC_CONTACT_EXCLUDES))
+    m = mujoco.MjModel.from_xml_string(to_mjcf(spec, actuators=True, contact_excludes=PHC_CONTACT_EXCLUDES,
+                                               joint_limits=True))
     assert m.nu == 69 and m.nexclude == len(PHC_CONTACT_EXCLUDES)
+    # cone limits: the largest per-axis limit, capped at pi
+    for name, theta in (("L_Knee", np.pi), ("Spine1", np.deg2rad(60)), ("L_Foot", np.pi / 2)):
+        j = mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_JOINT, name)
+        assert m.jnt_limited[j] and m.jnt_type[j] == mujoco.mjtJoint.mjJNT_BALL
+        np.testing.assert_allclose(m.jnt_range[j], [0.0, theta], rtol=1e-8)
     d = mujoco.MjData(m)
     u = mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_ACTUATOR, "L_Knee_y")
     d.ctrl[u] = 123.0
