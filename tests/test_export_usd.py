@@ -142,6 +142,10 @@ def test_meshes_and_skinning(tmp_path):
 def test_bad_input_raises_before_writing(tmp_path):
     with pytest.raises(ValueError, match="motions"):
         export_usd([], tmp_path / "x.usda")
+    empty = _motion()
+    empty.root_pos, empty.joint_quat = empty.root_pos[:0], empty.joint_quat[:0]
+    with pytest.raises(ValueError, match="empty motion"):
+        export_usd([_motion(), empty], tmp_path / "x.usda")
     with pytest.raises(ValueError, match="fps"):
         export_usd([_motion(), _motion(fps=20.0)], tmp_path / "x.usda")
     with pytest.raises(ValueError, match="path"):
