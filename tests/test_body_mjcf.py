@@ -144,3 +144,14 @@ def test_bad_input_names_the_culprit(tmp_path):
                             '<joint type="hinge" axis="1 0 0"/><geom size="0.1"/></body></body>'))
     with pytest.raises(ValueError, match="contact_excludes"):
         to_mjcf(default_body(), contact_excludes=[("L_Knee", "Nose")])
+
+
+def test_cli_export_mjcf(tmp_path):
+    from warp_physdiff.cli import main
+
+    out = tmp_path / "tall.xml"
+    assert main(["export-mjcf", "--out", str(out), "--height", "1.8", "--actuators"]) == 0
+    spec = from_mjcf(out)
+    np.testing.assert_allclose(spec.standing_height(), 1.8, rtol=1e-7)
+    assert mujoco.MjModel.from_xml_path(str(out)).nu == 69
+    assert main(["export-mjcf", "--out", str(out), "--betas", "1.0"]) == 2  # betas need a model file

@@ -192,3 +192,14 @@ def test_bad_files_and_betas(tmp_path, smpl_path):
     np.savez(tmp_path / "jreg.npz", **{**z, "J_regressor": z["J_regressor"][:, :-1]})
     with pytest.raises(ValueError, match="J_regressor"):
         load_smpl_model(tmp_path / "jreg.npz")
+
+
+def test_cli_export_mjcf_from_smpl_file(smpl_path, tmp_path):
+    from warp_physdiff.body.mjcf import from_mjcf
+    from warp_physdiff.cli import main
+
+    out = tmp_path / "smpl.xml"
+    assert main(["export-mjcf", "--out", str(out), "--smpl-model", str(smpl_path), "--betas", "1.0"]) == 0
+    np.testing.assert_allclose(from_mjcf(out).offsets, build_body(BodyParams(scale=1.1)).offsets, atol=1e-8)
+    assert main(["export-mjcf", "--out", str(out), "--smpl-model", str(smpl_path), "--height", "1.7"]) == 0
+    np.testing.assert_allclose(from_mjcf(out).standing_height(), 1.7, rtol=1e-7)
