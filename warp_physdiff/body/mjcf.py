@@ -298,6 +298,10 @@ def from_mjcf(xml_or_path, up_axis: str = "z") -> BodySpec:
         raise ValueError(f"compiler: angle={angle!r}; expected 'degree' or 'radian'")
     ang = np.pi / 180.0 if angle == "degree" else 1.0
     autolimits = compiler is None or compiler.get("autolimits", "true") == "true"
+    if compiler is not None and compiler.get("coordinate", "local") != "local":
+        raise ValueError(f"compiler: coordinate={compiler.get('coordinate')!r} is not supported; expected 'local'")
+    if root.find("include") is not None:
+        raise ValueError("include: <include> files are not supported; pass one self-contained MJCF file")
 
     joint_def: dict[str, str] = {}
     geom_def: dict[str, str] = {}
