@@ -14,7 +14,7 @@ def test_joint_defaults_table_matches_code():
     assert between_markers(DOC.read_text(), "joint-defaults") == joint_defaults_markdown().strip()
 
 
-def test_markers_helpers():
+def test_marker_functions():
     text = "a\n<!-- t:start -->\nold\n<!-- t:end -->\nb\n"
     assert between_markers(replace_between_markers(text, "t", "new"), "t") == "new"
     with pytest.raises(ValueError, match="markers"):

@@ -97,6 +97,7 @@ def test_reference_xml_loads_as_phc(shared_dir):
     for i, name in enumerate(sk.SMPL_JOINT_NAMES):
         b = mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_BODY, inv.get(name, name))
         np.testing.assert_allclose(spec.mass[i], m.body_mass[b], rtol=1e-9, err_msg=name)
+        np.testing.assert_allclose(spec.com[i], sk.yup_to_zup(m.body_ipos[b]), atol=1e-9, err_msg=name)
         np.testing.assert_allclose(np.sort(np.linalg.eigvalsh(spec.inertia[i])), np.sort(m.body_inertia[b]),
                                    rtol=1e-6, err_msg=name)
     np.testing.assert_allclose(spec.total_mass, m.body_mass.sum(), rtol=1e-9)

@@ -62,7 +62,7 @@ def test_file_is_valid_and_has_the_prims(tmp_path, suffix):
 
 
 def test_validator_catches_a_broken_file(tmp_path):
-    """The validation helper is not vacuous: a stage without stage metadata or bindings fails."""
+    """The validation function is not vacuous: a stage without stage metadata or bindings fails."""
     path = tmp_path / "broken.usda"
     stage = Usd.Stage.CreateNew(str(path))
     mesh = UsdGeom.Mesh.Define(stage, "/Mesh")
