@@ -55,8 +55,9 @@ def forward_kinematics(root_pos, joint_quat, offsets=skeleton.REST_OFFSETS, pare
     if is_torch:
         import torch
 
-        offsets = torch.as_tensor(np.asarray(offsets) if not rot._is_torch(offsets) else offsets,
-                                  dtype=joint_quat.dtype, device=joint_quat.device)
+        if not rot._is_torch(offsets):
+            offsets = np.array(offsets)  # a writable copy (REST_OFFSETS is read-only)
+        offsets = torch.as_tensor(offsets, dtype=joint_quat.dtype, device=joint_quat.device)
     else:
         offsets = np.asarray(offsets, dtype=joint_quat.dtype)
     glob = [None] * len(parents)
@@ -193,6 +194,9 @@ def _atomic_savez(path: Path, arrays: dict) -> Path:
     os.close(fd)
     try:
         np.savez_compressed(tmp, **arrays)
+        umask = os.umask(0)
+        os.umask(umask)
+        os.chmod(tmp, 0o666 & ~umask)  # mkstemp creates 0600; give the usual permissions
         os.replace(tmp, path)
     except BaseException:
         if os.path.exists(tmp):
