@@ -1,1 +1,10 @@
-"""warp_physdiff.sim"""
+"""warp_physdiff.sim: the batched SMPL-humanoid simulator (Warp, reduced coordinates).
+
+See ``docs/sim.md``. Public names: :class:`SimConfig`, :class:`Model`, :class:`State`,
+:class:`Control`, :class:`Simulator`.
+"""
+
+from .simulator import Simulator
+from .types import Control, Model, SimConfig, State, TorchControl, TorchState, depth_first_order
+
+__all__ = ["SimConfig", "Model", "State", "Control", "Simulator", "TorchState", "TorchControl", "depth_first_order"]

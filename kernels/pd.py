@@ -1,0 +1,72 @@
+"""Stable PD control of the ball joints (Tan, Liu and Turk 2011), folded into the dynamics.
+
+For ball joint ``b`` with rotation ``q`` (relative to its parent), angular velocity ``w`` (child
+frame) and target ``q*``, the PD torque evaluated at the *next* step's state is
+
+    tau = kp (e - dt w_next) - kd w_next,   e = log(q^-1 q*)  (rotation vector, child frame),
+    w_next = w + dt a,
+
+which splits into an explicit part ``kp (e - dt w) - kd w`` (clamped per axis to the joint's
+torque limit) and an implicit part ``-(kd dt + kp dt^2) a`` that the articulated-body algorithm
+takes as extra joint inertia (like armature). Only the explicit part is clamped.
+"""
+
+from __future__ import annotations
+
+import warp as wp
+
+from .kinematics import load_joint_quat, load_joint_vel
+from .spatial import quat_from_wxyz, quat_log
+
+
+@wp.kernel
+def _stable_pd(
+    # Model:
+    joint_kp: wp.array(dtype=float),
+    joint_kd: wp.array(dtype=float),
+    joint_torque_limit: wp.array(dtype=float),
+    dt: float,
+    # State in:
+    q_in: wp.array2d(dtype=float),
+    qd_in: wp.array2d(dtype=float),
+    # Control in:
+    joint_target_in: wp.array3d(dtype=float),
+    # Out:
+    tau_out: wp.array2d(dtype=float),
+    joint_inertia_out: wp.array2d(dtype=float),
+):
+    env, b = wp.tid()
+    if b == 0:
+        for i in range(6):
+            tau_out[env, i] = 0.0
+        joint_inertia_out[env, 0] = 0.0
+        return
+    kp = joint_kp[b]
+    kd = joint_kd[b]
+    lim = joint_torque_limit[b]
+    qj = load_joint_quat(q_in, env, b)
+    w = load_joint_vel(qd_in, env, b)
+    t = b - 1
+    qt = quat_from_wxyz(
+        joint_target_in[env, t, 0], joint_target_in[env, t, 1], joint_target_in[env, t, 2], joint_target_in[env, t, 3]
+    )
+    qt = wp.normalize(qt)
+    e = quat_log(wp.quat_inverse(qj) * qt)
+    tau = kp * (e - dt * w) - kd * w
+    j = 6 + 3 * (b - 1)
+    for i in range(3):
+        tau_out[env, j + i] = wp.clamp(tau[i], -lim, lim)
+    joint_inertia_out[env, b] = kd * dt + kp * dt * dt
+
+
+def stable_pd(model, dt, q, qd, joint_target, tau, joint_inertia):
+    """Explicit PD torques ``tau`` (N, nv; root entries 0) and implicit joint inertia (N, B)
+    [kg m^2] toward ``joint_target`` (N, B - 1, 4) w-x-y-z for a step of ``dt`` [s]."""
+    n = q.shape[0]
+    wp.launch(
+        _stable_pd,
+        dim=(n, model.num_bodies),
+        inputs=[model.joint_kp, model.joint_kd, model.joint_torque_limit, float(dt), q, qd, joint_target],
+        outputs=[tau, joint_inertia],
+        device=q.device,
+    )
