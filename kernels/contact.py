@@ -7,13 +7,19 @@ corners with ``r = 0``). The ground is the plane ``z = ground_height`` with norm
 For a point with penetration ``d = ground_height - (p_z - r) > 0`` and contact-point velocity
 ``v`` (world), the normal force (N) and friction (N) are
 
-    f_n = max(0, k d - (c + k dt) v_n)        (explicit part, spring-damper)
-    f_t = -mu f_n v_t / max(|v_t|, v_eps)     (regularized Coulomb)
+    f_n = k d - (c + k dt) v_n               (explicit part, spring-damper)
+    f_t = -c_t v_t,  c_t = mu max(f_n, 0) / max(|v_t|, v_eps)   (regularized Coulomb, lagged)
 
 and the implicit parts enter the articulated-body algorithm as a "virtual mass" tensor at the
-contact point, ``m_n n n^T`` with ``m_n = c dt + k dt^2`` (only while ``f_n > 0``) and, in the
-sticking regime ``|v_t| < v_eps``, ``m_t (I - n n^T)`` with ``m_t = mu f_n dt / v_eps``: the
-force then acts on the end-of-step velocity, which keeps stiff contacts on light bodies stable.
+contact point, ``m_n n n^T + m_t (I - n n^T)`` with ``m_n = c dt + k dt^2`` and ``m_t = c_t dt``
+(while the point penetrates, ``d > 0``): the forces then act on the end-of-step velocity (``f_n`` on the
+end-of-step depth too), which keeps stiff contacts on light bodies stable and lets friction
+slow a sliding point to rest but never reverse it within a step. While sliding (``|v_t| >
+v_eps``) the friction magnitude is ``mu f_n |v_t,next| / |v_t|``, i.e. Coulomb's ``mu f_n`` up
+to the step's velocity change. The contact is on exactly while ``d > 0``, so the damper may
+pull (briefly resist separation) while a point is still inside the ground: clamping ``f_n`` at 0
+instead switches the contact on and off at alternate steps (a period-2 bounce of amplitude
+``g dt / 2`` in velocity for resting bodies) because the clamp would see only the explicit part.
 """
 
 from __future__ import annotations
@@ -66,22 +72,20 @@ def _ground_contact(
             v_w = wp.quat_rotate(rot, v_b + wp.cross(w_b, rb))
             m_n = damping * dt + stiffness * dt * dt
             fn = stiffness * depth - (damping + stiffness * dt) * v_w[2]
-            if fn > 0.0:
-                deepest = wp.max(deepest, depth)
-                mu = point_mu[pt]
-                vt = wp.vec3(v_w[0], v_w[1], 0.0)
-                speed = wp.length(vt)
-                ft = vt * (-mu * fn / wp.max(speed, vel_eps))
-                m_t = float(0.0)
-                if speed < vel_eps:
-                    m_t = mu * fn * dt / vel_eps
-                f_w = wp.vec3(ft[0], ft[1], fn)
-                f_local = wp.quat_rotate_inv(rot, f_w)
-                f_sum = f_sum + wp.spatial_vector(wp.cross(rb, f_local), f_local)
-                m_w = wp.mat33(m_t, 0.0, 0.0, 0.0, m_t, 0.0, 0.0, 0.0, m_n)
-                rm = wp.quat_to_matrix(rot)
-                m_local = wp.transpose(rm) * m_w * rm
-                i_sum = i_sum + point_inertia(m_local, rb)
+            deepest = wp.max(deepest, depth)
+            mu = point_mu[pt]
+            vt = wp.vec3(v_w[0], v_w[1], 0.0)
+            speed = wp.length(vt)
+            c_t = mu * wp.max(fn, 0.0) / wp.max(speed, vel_eps)
+            ft = vt * (-c_t)
+            m_t = c_t * dt
+            f_w = wp.vec3(ft[0], ft[1], fn)
+            f_local = wp.quat_rotate_inv(rot, f_w)
+            f_sum = f_sum + wp.spatial_vector(wp.cross(rb, f_local), f_local)
+            m_w = wp.mat33(m_t, 0.0, 0.0, 0.0, m_t, 0.0, 0.0, 0.0, m_n)
+            rm = wp.quat_to_matrix(rot)
+            m_local = wp.transpose(rm) * m_w * rm
+            i_sum = i_sum + point_inertia(m_local, rb)
     body_f_ext_out[env, b] = body_f_ext_out[env, b] + f_sum
     body_inertia_ext_out[env, b] = i_sum
     contact_depth_out[env, b] = deepest

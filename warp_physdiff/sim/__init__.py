@@ -5,6 +5,7 @@ See ``docs/sim.md``. Public names: :class:`SimConfig`, :class:`Model`, :class:`S
 """
 
 from .simulator import Simulator
+from .rigid import rigid_body_spec
 from .types import Control, Model, SimConfig, State, TorchControl, TorchState, depth_first_order
 
-__all__ = ["SimConfig", "Model", "State", "Control", "Simulator", "TorchState", "TorchControl", "depth_first_order"]
+__all__ = ["SimConfig", "Model", "State", "Control", "Simulator", "TorchState", "TorchControl", "depth_first_order", "rigid_body_spec"]
