@@ -8,7 +8,8 @@ frame) and target ``q*``, the PD torque evaluated at the *next* step's state is
 
 which splits into an explicit part ``kp (e - dt w) - kd w`` (clamped per axis to the joint's
 torque limit) and an implicit part ``-(kd dt + kp dt^2) a`` that the articulated-body algorithm
-takes as extra joint inertia (like armature). Only the explicit part is clamped.
+takes as extra joint inertia (like armature). Only the explicit part is clamped. A non-finite
+target gives NaN torques: the env's state goes NaN and its ``nonfinite`` flag is set.
 """
 
 from __future__ import annotations
@@ -50,9 +51,13 @@ def _stable_pd(
     qt = quat_from_wxyz(
         joint_target_in[env, t, 0], joint_target_in[env, t, 1], joint_target_in[env, t, 2], joint_target_in[env, t, 3]
     )
+    ok = wp.isfinite(qt[0]) and wp.isfinite(qt[1]) and wp.isfinite(qt[2]) and wp.isfinite(qt[3])
     qt = wp.normalize(qt)
     e = quat_log(wp.quat_inverse(qj) * qt)
     tau = kp * (e - dt * w) - kd * w
+    if not ok:
+        # a non-finite target makes the env's state non-finite, so the integrator flags it
+        tau = wp.vec3(wp.nan, wp.nan, wp.nan)
     j = 6 + 3 * (b - 1)
     for i in range(3):
         tau_out[env, j + i] = wp.clamp(tau[i], -lim, lim)
