@@ -86,7 +86,7 @@ def _ground_contact(
             rm = wp.quat_to_matrix(rot)
             m_local = wp.transpose(rm) * m_w * rm
             i_sum = i_sum + point_inertia(m_local, rb)
-    body_f_ext_out[env, b] = body_f_ext_out[env, b] + f_sum
+    body_f_ext_out[env, b] += f_sum
     body_inertia_ext_out[env, b] = i_sum
     contact_depth_out[env, b] = deepest
 

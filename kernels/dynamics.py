@@ -111,7 +111,7 @@ def _aba(
             # the free joint's generalized force: world force at the origin, body-frame torque
             f_root = wp.vec3(tau_in[env, 0], tau_in[env, 1], tau_in[env, 2])
             n_root = wp.vec3(tau_in[env, 3], tau_in[env, 4], tau_in[env, 5])
-            art_bias_out[env, b] = art_bias_out[env, b] - wp.spatial_vector(n_root, wp.quat_rotate_inv(body_rot_in[env, 0], f_root))
+            art_bias_out[env, b] -= wp.spatial_vector(n_root, wp.quat_rotate_inv(body_rot_in[env, 0], f_root))
         vel_product_out[env, b] = c
     # pass 2 (leaves to root): articulated inertias and bias forces
     for k in range(num_bodies - 1):
@@ -145,8 +145,8 @@ def _aba(
         p = body_parent[b]
         rot_j = load_joint_quat(q_in, env, b)
         off = joint_offset[b]
-        art_inertia_out[env, p] = art_inertia_out[env, p] + inertia_child_to_parent(rot_j, off, ia_red)
-        art_bias_out[env, p] = art_bias_out[env, p] + force_child_to_parent(rot_j, off, pa_red)
+        art_inertia_out[env, p] += inertia_child_to_parent(rot_j, off, ia_red)
+        art_bias_out[env, p] += force_child_to_parent(rot_j, off, pa_red)
     # root: free joint, a0 = -IA0^-1 pA0 (body coordinates)
     a0 = -solve_spatial(art_inertia_out[env, 0], art_bias_out[env, 0])
     acc_out[env, 0] = a0

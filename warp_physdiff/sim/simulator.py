@@ -101,7 +101,7 @@ class Simulator:
         n, nb, nv = model.num_envs, model.num_bodies, model.nv
         self._scratch = _Scratch(n, nb, nv, self.device)
         self._substates = [State.zeros(n, nb, self.device) for _ in range(self.config.steps_per_control - 1)]
-        self._graphs: dict[tuple[int, int, int], object] = {}
+        self._graphs: dict[tuple[int, int, int], tuple] = {}  # CUDA graph per (state_in, state_out, control)
         self._fd_cache: dict[int, tuple[_Scratch, State]] = {}
 
     # -- construction -------------------------------------------------------------------------
@@ -174,15 +174,16 @@ class Simulator:
             raise ValueError("state_out: expected a different State than state_in (double buffering)")
         if self.config.cuda_graph and wp.get_device(self.device).is_cuda:
             key = (id(state_in), id(state_out), id(control))
-            graph = self._graphs.get(key)
-            if graph is None:
+            entry = self._graphs.get(key)
+            if entry is None:
+                for module in (_kinematics, _dynamics, _contact, _pd, _integrate):
+                    wp.load_module(module, device=self.device)
                 with wp.ScopedCapture(device=self.device) as capture:
                     self._substep_loop(state_in, state_out, control)
-                graph = capture.graph
-                self._graphs[key] = (graph, state_in, state_out, control)  # keep the arrays alive
-            else:
-                graph = graph[0]
-            wp.capture_launch(graph)
+                # the graph holds the arrays' pointers: keep the objects alive with it
+                entry = (capture.graph, state_in, state_out, control)
+                self._graphs[key] = entry
+            wp.capture_launch(entry[0])
         else:
             self._substep_loop(state_in, state_out, control)
 

@@ -1,0 +1,33 @@
+"""The same rollout on CPU and CUDA agrees (skipped without CUDA)."""
+
+from __future__ import annotations
+
+import sys
+
+import numpy as np
+import pytest
+
+from conftest import REPO, cuda_available
+from warp_physdiff.sim import SimConfig
+
+pytestmark = [pytest.mark.cuda, pytest.mark.skipif(not cuda_available(), reason="needs a CUDA device")]
+
+sys.path.insert(0, str(REPO / "benchmarks"))
+
+
+def test_cpu_and_cuda_rollouts_agree():
+    from gpu_check import cpu_cuda_difference
+
+    first, last = cpu_cuda_difference(SimConfig(contact=False), steps=10)
+    print(f"contacts off: max|dq| after 1 step {first:.3g}, after 10 steps {last:.3g}")
+    assert first < 1e-4 and last < 1e-2
+    first, _ = cpu_cuda_difference(SimConfig(), steps=1)
+    assert first < 1e-4
+
+
+def test_cuda_graph_step_matches_plain_launches():
+    from gpu_check import rollout
+
+    a = rollout("cuda:0", SimConfig(cuda_graph=True), 5)
+    b = rollout("cuda:0", SimConfig(cuda_graph=False), 5)
+    np.testing.assert_array_equal(a[-1], b[-1])
