@@ -5,8 +5,8 @@ joint, the others ball joints with motion subspace ``S = [I3; 0]`` in the child 
 in body coordinates; the root's acceleration is converted to MuJoCo's ``qacc`` convention
 (linear: world acceleration of the root origin; angular: body frame).
 
-Implicit terms enter as extra inertia, like armature: ``joint_inertia`` (per ball joint, added
-to the 3x3 ``D = S^T IA S`` on its diagonal; stable PD and implicit damping) and ``body_inertia_ext``
+Implicit terms enter as extra inertia, like armature: ``joint_inertia`` (per ball joint axis,
+added to the 3x3 ``D = S^T IA S`` on its diagonal; stable PD and implicit damping) and ``body_inertia_ext``
 (a spatial inertia per body added to the articulated inertia; implicit contact terms).
 """
 
@@ -84,7 +84,7 @@ def _aba(
     body_vel_in: wp.array2d(dtype=wp.spatial_vector),
     # Forces in:
     tau_in: wp.array2d(dtype=float),
-    joint_inertia_in: wp.array2d(dtype=float),
+    joint_inertia_in: wp.array2d(dtype=wp.vec3),
     body_f_ext_in: wp.array2d(dtype=wp.spatial_vector),
     body_inertia_ext_in: wp.array2d(dtype=wp.spatial_matrix),
     # Scratch out:
@@ -120,8 +120,8 @@ def _aba(
         pa = art_bias_out[env, b]
         ut = spatial_block(ia, 0, 0)
         ub = spatial_block(ia, 3, 0)
-        extra = joint_armature[b] + joint_damping[b] * damping_dt + joint_inertia_in[env, b]
-        d = ut + wp.diag(wp.vec3(extra, extra, extra))
+        passive = joint_armature[b] + joint_damping[b] * damping_dt
+        d = ut + wp.diag(wp.vec3(passive, passive, passive) + joint_inertia_in[env, b])
         d_inv = wp.inverse(d)
         j = 6 + 3 * (b - 1)
         qdj = load_joint_vel(qd_in, env, b)
@@ -177,7 +177,7 @@ def aba(model, scratch, damping_dt, q, qd, body_rot, body_vel, tau, joint_inerti
     """Generalized accelerations ``qdd`` (N, 6 + 3 (B - 1)) of every env.
 
     ``tau`` (N, nv) generalized forces (MuJoCo's ``qfrc_applied``: root entries are a world-frame
-    force at the root origin [N] and a root-frame torque [N m]); ``joint_inertia`` (N, B) extra inertia per ball joint axis
+    force at the root origin [N] and a root-frame torque [N m]); ``joint_inertia`` (N, B) vec3 extra inertia per ball joint axis
     [kg m^2]; ``body_f_ext`` (N, B) external spatial forces in body coordinates;
     ``body_inertia_ext`` (N, B) extra spatial inertia in body coordinates. Passive joint damping
     ``-damping * qd`` is applied, and ``damping * damping_dt`` added to the joint inertia

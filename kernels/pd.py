@@ -8,7 +8,11 @@ frame) and target ``q*``, the PD torque evaluated at the *next* step's state is
 
 which splits into an explicit part ``kp (e - dt w) - kd w`` (clamped per axis to the joint's
 torque limit) and an implicit part ``-(kd dt + kp dt^2) a`` that the articulated-body algorithm
-takes as extra joint inertia (like armature). Only the explicit part is clamped. A non-finite
+takes as extra joint inertia (like armature). Only the explicit part is clamped (per axis, to the
+joint's torque limit); the implicit part is kept, so a saturated joint still feels the damping
+``-(kd dt + kp dt^2) a`` beyond the limit (it approaches its target more slowly than a
+torque-limited motor would). Dropping the implicit part on saturated axes instead makes high-gain
+joints chatter and diverge at the default rate (tested), so we keep the stable variant. A non-finite
 target gives NaN torques: the env's state goes NaN and its ``nonfinite`` flag is set.
 """
 
@@ -34,13 +38,13 @@ def _stable_pd(
     joint_target_in: wp.array3d(dtype=float),
     # Out:
     tau_out: wp.array2d(dtype=float),
-    joint_inertia_out: wp.array2d(dtype=float),
+    joint_inertia_out: wp.array2d(dtype=wp.vec3),
 ):
     env, b = wp.tid()
     if b == 0:
         for i in range(6):
             tau_out[env, i] = 0.0
-        joint_inertia_out[env, 0] = 0.0
+        joint_inertia_out[env, 0] = wp.vec3()
         return
     kp = joint_kp[b]
     kd = joint_kd[b]
@@ -61,12 +65,13 @@ def _stable_pd(
     j = 6 + 3 * (b - 1)
     for i in range(3):
         tau_out[env, j + i] = wp.clamp(tau[i], -lim, lim)
-    joint_inertia_out[env, b] = kd * dt + kp * dt * dt
+    implicit = kd * dt + kp * dt * dt
+    joint_inertia_out[env, b] = wp.vec3(implicit, implicit, implicit)
 
 
 def stable_pd(model, dt, q, qd, joint_target, tau, joint_inertia):
-    """Explicit PD torques ``tau`` (N, nv; root entries 0) and implicit joint inertia (N, B)
-    [kg m^2] toward ``joint_target`` (N, B - 1, 4) w-x-y-z for a step of ``dt`` [s]."""
+    """Explicit PD torques ``tau`` (N, nv; root entries 0) and implicit joint inertia per axis
+    (N, B) vec3 [kg m^2] toward ``joint_target`` (N, B - 1, 4) w-x-y-z for a step of ``dt`` [s]."""
     n = q.shape[0]
     wp.launch(
         _stable_pd,

@@ -18,8 +18,8 @@ def _sim(spec, n=1, config=CONFIG):
 
 
 def test_default_substeps():
-    assert CONFIG.substeps == 4 and CONFIG.steps_per_control == 8
-    assert abs(CONFIG.dt - 1.0 / 240.0) < 1e-15
+    assert CONFIG.substeps == 2 and CONFIG.steps_per_control == 4
+    assert abs(CONFIG.dt - 1.0 / 120.0) < 1e-15
 
 
 def test_capsule_drop_comes_to_rest():

@@ -126,7 +126,7 @@ def test_pd_step_response_settles_over_gain_sweep():
     q0[7::4] = 1.0
     for gain in (0.1, 1.0, 10.0, 100.0):
         spec = build_body(BodyParams(kp_scale=gain, kd_scale=gain))
-        _, traj = _run(spec, SimConfig(gravity=NO_GRAVITY, contact=False), q0, np.zeros(75), 2.0, target=target)
+        _, traj = _run(spec, SimConfig(gravity=NO_GRAVITY, contact=False), q0, np.zeros(75), 3.0, target=target)
         k = 7 + 4 * (elbow - 1)
         qs = np.array([s[0][k:k + 4] for s in traj])
         assert np.all(np.isfinite(qs))

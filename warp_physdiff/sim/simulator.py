@@ -44,7 +44,7 @@ class _Scratch:
         self.body_inertia_ext = z((n, nb), wp.spatial_matrix)
         self.contact_depth = z((n, nb), wp.float32)
         self.tau = z((n, nv), wp.float32)
-        self.joint_inertia = z((n, nb), wp.float32)
+        self.joint_inertia = z((n, nb), wp.vec3)
         self.qdd = z((n, nv), wp.float32)
         self.art_inertia = z((n, nb), wp.spatial_matrix)
         self.art_bias = z((n, nb), wp.spatial_vector)

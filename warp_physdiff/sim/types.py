@@ -44,10 +44,10 @@ class SimConfig:
         cuda_graph: on CUDA, capture the substep loop of :meth:`Simulator.step` as a CUDA graph.
     """
 
-    substeps: int = 4
+    substeps: int = 2
     gravity: tuple[float, float, float] = (0.0, 0.0, -9.81)
     contact: bool = True
-    contact_stiffness: float = 1.0e5
+    contact_stiffness: float = 1.0e6
     contact_damping: float = 1.0e3
     friction_vel_eps: float = 0.01
     ground_height: float = 0.0
