@@ -368,15 +368,16 @@ class State:
         return self._torch
 
     def numpy(self) -> dict[str, np.ndarray]:
-        """Host copies of the public arrays (a sync; not for the hot loop)."""
+        """Host copies of the public arrays (a sync; not for the hot loop). Copies even on CPU,
+        where ``wp.array.numpy()`` would return a view that the next step overwrites."""
         return {
-            "q": self.q.numpy(),
-            "qd": self.qd.numpy(),
-            "body_pos": self.body_pos.numpy(),
-            "body_quat": self.body_quat.numpy(),
-            "body_lin_vel": self.body_lin_vel.numpy(),
-            "body_ang_vel": self.body_ang_vel.numpy(),
-            "nonfinite": self.nonfinite.numpy(),
+            "q": self.q.numpy().copy(),
+            "qd": self.qd.numpy().copy(),
+            "body_pos": self.body_pos.numpy().copy(),
+            "body_quat": self.body_quat.numpy().copy(),
+            "body_lin_vel": self.body_lin_vel.numpy().copy(),
+            "body_ang_vel": self.body_ang_vel.numpy().copy(),
+            "nonfinite": self.nonfinite.numpy().copy(),
         }
 
 
