@@ -61,14 +61,13 @@ def _as_array(name: str, x, shape: tuple, device: str, allow_batch_shape: bool =
     if torch is not None and isinstance(x, torch.Tensor):
         if not x.dtype.is_floating_point:
             raise ValueError(f"{name}: expected a floating-point tensor, got dtype {x.dtype}")
-        want = "cpu" if device == "cpu" else device
-        if str(x.device) != want and not (want.startswith("cuda") and x.device.type == "cuda" and str(x.device) == want):
-            raise ValueError(f"{name}: expected a tensor on device {want!r} (the model's), got {x.device}")
+        if str(x.device) != device:
+            raise ValueError(f"{name}: expected a tensor on device {device!r} (the model's), got {x.device}")
         if tuple(x.shape) != tuple(shape):
             raise ValueError(f"{name}: expected shape {tuple(shape)}, got {tuple(x.shape)}")
         return x.detach().to(torch.float32).contiguous()
     a = np.asarray(x)
-    if a.dtype.kind not in "fiu" or a.dtype.kind in "iu":
+    if a.dtype.kind != "f":
         raise ValueError(f"{name}: expected a floating-point array, got dtype {a.dtype}")
     if a.shape != tuple(shape):
         raise ValueError(f"{name}: expected shape {tuple(shape)}, got {a.shape}")
