@@ -105,3 +105,31 @@ def test_body_pose_quaternion_order_and_fk():
     w = s.body_ang_vel.numpy()[:, 0]
     np.testing.assert_allclose(w, rot.quat_rotate(q[:, 3:7], qd[:, 3:6]), atol=1e-5)
     np.testing.assert_allclose(s.body_lin_vel.numpy()[:, 0], qd[:, :3], atol=1e-5)
+
+
+def test_pose_conversions_and_finite_difference_velocity(mj):
+    import torch
+
+    from warp_physdiff.sim import pose_from_q, q_from_pose, qd_from_q_pair
+
+    rng = np.random.default_rng(6)
+    q0, qd, _ = _random_states(rng, 4)
+    root, quat = pose_from_q(q0)
+    assert root.shape == (4, 3) and quat.shape == (4, 24, 4)
+    np.testing.assert_allclose(quat[:, skeleton.DFS_TO_SMPL].reshape(4, 96), q0[:, 3:])
+    np.testing.assert_allclose(q_from_pose(root, quat), q0, atol=1e-12)
+    np.testing.assert_allclose(q_from_pose(torch.tensor(root), torch.tensor(quat)).numpy(), q0, atol=1e-12)
+    dt = 1e-3
+    q1 = np.stack([q0[i].copy() for i in range(4)])
+    for i in range(4):
+        mujoco.mj_integratePos(mj, q1[i], qd[i], dt)
+    ours = qd_from_q_pair(q0, q1, dt)
+    ref = np.zeros_like(ours)
+    for i in range(4):
+        mujoco.mj_differentiatePos(mj, ref[i], dt, q0[i], q1[i])
+    np.testing.assert_allclose(ours, ref, atol=1e-8)
+    np.testing.assert_allclose(ours, qd, atol=1e-6)
+    with pytest.raises(ValueError, match="joint_quat"):
+        q_from_pose(root, quat[:, :23])
+    with pytest.raises(ValueError, match="dt"):
+        qd_from_q_pair(q0, q1, 0.0)
