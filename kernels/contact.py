@@ -28,6 +28,9 @@ import warp as wp
 
 from .spatial import point_inertia
 
+MAX_POINTS_PER_BODY = wp.constant(16)
+"""Most contact points one body may have (Warp unrolls loops up to 16 iterations)."""
+
 
 @wp.kernel
 def _ground_contact(
@@ -61,13 +64,15 @@ def _ground_contact(
     i_sum = wp.spatial_matrix()
     deepest = float(0.0)
     start = body_point_start[b]
-    for k in range(body_point_count[b]):
-        pt = start + k
+    count = body_point_count[b]
+    # a loop of constant trip count (unrolled by Warp), so that its adjoint is exact
+    for k in range(MAX_POINTS_PER_BODY):
+        pt = start + wp.max(wp.min(k, count - 1), 0)
         r = point_radius[pt]
         # contact point: the sphere's lowest point, in body coordinates
         p_w = origin + wp.quat_rotate(rot, point_pos[pt]) - wp.vec3(0.0, 0.0, r)
         depth = ground_height - p_w[2]
-        if depth > 0.0:
+        if k < count and depth > 0.0:
             rb = wp.quat_rotate_inv(rot, p_w - origin)
             v_w = wp.quat_rotate(rot, v_b + wp.cross(w_b, rb))
             m_n = damping * dt + stiffness * dt * dt

@@ -79,3 +79,15 @@ def test_humanoid_tpose_drop_comes_to_rest():
     assert s["q"][0, 2] < 0.3  # lying on the ground
     assert np.linalg.norm(s["body_lin_vel"][0], axis=-1).max() < 1e-2
     assert sim.ground_penetration(a)[0] < 1e-2
+
+
+def test_too_many_contact_points_on_one_body_is_rejected():
+    import pytest
+
+    from dataclasses import replace
+
+    box = Geom(0, GeomType.BOX, np.array([0.1, 0.1, 0.1]), np.zeros(3), np.array([1.0, 0, 0, 0]), 500.0, 1.0)
+    spec = rigid_body_spec(box)
+    three = replace(spec, geoms=(box, box, box))  # 24 corner points
+    with pytest.raises(ValueError, match="contact points"):
+        Model.from_spec(three, 1)

@@ -156,9 +156,10 @@ class Simulator:
         qn[:, 7:] = quats[:, 1:].reshape(k, -1)
         t = state.torch()
         idx = torch.as_tensor(ids, device=t.q.device)
-        t.q[idx] = torch.as_tensor(qn, dtype=torch.float32, device=t.q.device)
-        t.qd[idx] = torch.as_tensor(qdn, dtype=torch.float32, device=t.q.device)
-        t.nonfinite[idx] = 0
+        with torch.no_grad():  # also for arrays that require grad
+            t.q[idx] = torch.as_tensor(qn, dtype=torch.float32, device=t.q.device)
+            t.qd[idx] = torch.as_tensor(qdn, dtype=torch.float32, device=t.q.device)
+            t.nonfinite[idx] = 0
         self._kinematics(state)
 
     # -- stepping -----------------------------------------------------------------------------

@@ -23,6 +23,7 @@ import warp as wp
 
 from ..body.geometry import GeomType
 from ..body.spec import BodySpec, geom_extent_z
+from ..kernels.contact import MAX_POINTS_PER_BODY
 from ..motion import rotations as rot
 
 __all__ = ["SimConfig", "Model", "State", "Control", "TorchState", "TorchControl", "depth_first_order"]
@@ -250,6 +251,9 @@ class Model:
                         radius.append(r)
                         mu.append(float(g.friction))
             count.append(len(pts) - start[-1])
+            if count[-1] > MAX_POINTS_PER_BODY:
+                raise ValueError(f"spec.geoms: body {spec.names[order[b]]!r} has {count[-1]} contact points; "
+                                 f"expected at most {MAX_POINTS_PER_BODY} (a box has 8, a capsule 2, a sphere 1)")
         if not pts:
             pts, radius, mu = [np.zeros(3)], [0.0], [0.0]
 
