@@ -25,6 +25,7 @@ from ..kernels import dynamics as _dynamics
 from ..kernels import integrate as _integrate
 from ..kernels import kinematics as _kinematics
 from ..kernels import pd as _pd
+from ..motion import rotations as rot
 from .types import Control, Model, State
 
 __all__ = ["Simulator"]
@@ -251,8 +252,6 @@ class Simulator:
         count = m.body_point_count.numpy()
         pts = m.point_pos.numpy().astype(np.float64)
         rad = m.point_radius.numpy().astype(np.float64)
-        from ..motion import rotations as rot
-
         depth = np.zeros(pos.shape[0])
         for b in range(m.num_bodies):
             for p in range(start[b], start[b] + count[b]):
