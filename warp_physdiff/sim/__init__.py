@@ -1,1 +1,13 @@
-"""warp_physdiff.sim"""
+"""warp_physdiff.sim: the batched SMPL-humanoid simulator (Warp, reduced coordinates).
+
+See ``docs/sim.md``. Public names: :class:`SimConfig`, :class:`Model`, :class:`State`,
+:class:`Control`, :class:`Simulator`.
+"""
+
+from .simulator import Simulator
+from .coords import pose_from_q, q_from_pose, qd_from_q_pair
+from .rigid import rigid_body_spec
+from .types import Control, Model, SimConfig, State, TorchControl, TorchState, depth_first_order
+
+__all__ = ["SimConfig", "Model", "State", "Control", "Simulator", "TorchState", "TorchControl", "depth_first_order", "rigid_body_spec",
+           "q_from_pose", "pose_from_q", "qd_from_q_pair"]
