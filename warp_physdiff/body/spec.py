@@ -197,11 +197,10 @@ def build_body(params: BodyParams | None = None, offsets: np.ndarray | None = No
     p = params or BodyParams()
     if not (np.isfinite(p.scale) and p.scale > 0):
         raise ValueError(f"BodyParams.scale: expected a positive number, got {p.scale!r}")
-    for field_name in ("density_scale", "kp_scale", "kd_scale"):
-        v = getattr(p, field_name)
-        if not (np.isfinite(v) and v > 0):
-            raise ValueError(f"BodyParams.{field_name}: expected a positive number, got {v!r}")
-    for field_name in ("friction", "joint_damping", "armature"):
+    if not (np.isfinite(p.density_scale) and p.density_scale > 0):
+        raise ValueError(f"BodyParams.density_scale: expected a positive number, got {p.density_scale!r}")
+    # zero gains are valid: an unactuated (passive) body
+    for field_name in ("kp_scale", "kd_scale", "friction", "joint_damping", "armature"):
         v = getattr(p, field_name)
         if not (np.isfinite(v) and v >= 0):
             raise ValueError(f"BodyParams.{field_name}: expected a number >= 0, got {v!r}")
