@@ -1,1 +1,18 @@
-"""PPO for vectorized torch environments (installed as ``warp_physdiff.policy``)."""
+"""PPO for vectorized torch environments (installed as ``warp_physdiff.policy``).
+
+See :mod:`.trainer` for the env interface PPO trains.
+"""
+
+from .checkpoint import latest_checkpoint, load_checkpoint, save_checkpoint
+from .losses import gae, policy_loss, value_loss
+from .networks import ActorCritic, GaussianPolicy, ValueNetwork, gaussian_log_prob
+from .normalizer import ObsNormalizer
+from .storage import RolloutStorage
+from .trainer import Args, Sizes, TrainResult, Trainer, VecEnv, load_actor_critic, train
+
+__all__ = [
+    "Args", "Sizes", "TrainResult", "Trainer", "VecEnv", "train", "load_actor_critic",
+    "ActorCritic", "GaussianPolicy", "ValueNetwork", "gaussian_log_prob", "ObsNormalizer",
+    "RolloutStorage", "gae", "policy_loss", "value_loss",
+    "save_checkpoint", "load_checkpoint", "latest_checkpoint",
+]
