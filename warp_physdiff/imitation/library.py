@@ -1,0 +1,255 @@
+"""Motion library: reference clips as device tensors, sampled per env with counter-based RNG.
+
+Every clip's frames are concatenated into ``[F, ...]`` tensors on one device (``F`` frames in
+all), with per-clip ``clip_offset`` and ``clip_length``; a (clip, frame) pair addresses global
+frame ``clip_offset[clip] + frame``. Bodies are in the simulator's **depth-first order**
+(:data:`warp_physdiff.body.skeleton.DFS_TO_SMPL`), quaternions w-x-y-z, Z up, metres, seconds.
+
+Velocities are finite differences at the library's fps: central differences inside a clip,
+one-sided at its first and last frames. Angular velocities come from the relative rotation
+between the neighbouring frames (its rotation vector over the time between them):
+
+* ``body_ang_vel`` world frame, from ``q(t+1) q(t-1)^*``;
+* ``root_ang_vel_local`` the root's in its own frame (the world rate rotated into ``q(t)``);
+* ``joint_ang_vel`` each ball joint's relative to its parent in the child frame: the same
+  for its local rotation ``r`` (``r(t+1) r(t-1)^*`` rotated into ``r(t)``) -- the simulator's
+  ``qd`` convention.
+
+Sampling
+--------
+:meth:`MotionLibrary.sample_starts` draws a (clip, start frame) per env from a counter-based
+random stream: the uniform number of env ``e`` in episode ``k`` is a hash of
+``(seed, e, k, stream)``. Nothing depends on how envs are spread over devices or on the order of
+calls, so training can be split across GPUs by giving each its global env ids. Starts are
+uniform over every frame that has a successor (long clips are drawn more often).
+"""
+
+from __future__ import annotations
+
+import json
+from dataclasses import dataclass, fields
+from pathlib import Path
+
+import numpy as np
+import torch
+
+from ..body import skeleton
+from ..motion import rotations as rot
+from ..motion.motion import Motion, forward_kinematics
+
+__all__ = ["ReferenceFrames", "MotionLibrary", "hash_uniform", "load_corpus_motions"]
+
+_M32 = 0xFFFFFFFF
+
+
+def _mul32(x: torch.Tensor, c: int) -> torch.Tensor:
+    """``x * c mod 2^32`` for int64 tensors holding 32-bit values, without int64 overflow."""
+    lo, hi = c & 0xFFFF, c >> 16
+    return (x * lo + (((x * hi) & 0xFFFF) << 16)) & _M32
+
+
+def _hash32(x: torch.Tensor) -> torch.Tensor:
+    """A 32-bit integer mixing function (Wellons' "lowbias32") on int64 tensors."""
+    x = x & _M32
+    x = x ^ (x >> 16)
+    x = _mul32(x, 0x7FEB352D)
+    x = x ^ (x >> 15)
+    x = _mul32(x, 0x846CA68B)
+    return x ^ (x >> 16)
+
+
+def hash_uniform(seed: int, env_ids: torch.Tensor, episode: torch.Tensor, stream: int = 0) -> torch.Tensor:
+    """Counter-based uniform numbers in [0, 1): one per (seed, env id, episode, stream).
+
+    ``env_ids`` and ``episode`` are integer tensors of one shape ``[k]`` (broadcastable); returns
+    float32 ``[k]`` on their device. The same inputs always give the same numbers.
+    """
+    e = env_ids.to(torch.int64)
+    k = episode.to(torch.int64)
+    h = _hash32(torch.full_like(e, (int(seed) * 0x9E3779B1 + int(stream) * 0x85EBCA77) & _M32))
+    h = _hash32(h ^ (e & _M32))
+    h = _hash32(h ^ ((e >> 32) & _M32) ^ 0x27D4EB2F)
+    h = _hash32(h ^ (k & _M32))
+    h = _hash32(h ^ ((k >> 32) & _M32) ^ 0x165667B1)
+    return (h >> 8).to(torch.float32) * (1.0 / 16777216.0)
+
+
+@dataclass
+class ReferenceFrames:
+    """Reference data of ``k`` (clip, frame) pairs; bodies in depth-first order, ``J = 24``.
+
+    Attributes:
+        root_pos: pelvis position, world [m], ``[k, 3]``.
+        root_quat: pelvis orientation, world, w-x-y-z, ``[k, 4]``.
+        local_quat: each body's rotation relative to its parent (row 0: the root's world
+            orientation), ``[k, J, 4]``.
+        body_pos: world position of each body's joint [m], ``[k, J, 3]``.
+        body_quat: world orientation of each body, ``[k, J, 4]``.
+        body_lin_vel: world velocity of each body's joint [m/s], ``[k, J, 3]``.
+        body_ang_vel: world angular velocity of each body [rad/s], ``[k, J, 3]``.
+        root_ang_vel_local: the root's angular velocity in its own frame [rad/s], ``[k, 3]``.
+        joint_ang_vel: ball-joint velocities relative to the parent, child frame [rad/s],
+            ``[k, J - 1, 3]`` (bodies 1..J-1).
+    """
+
+    root_pos: torch.Tensor
+    root_quat: torch.Tensor
+    local_quat: torch.Tensor
+    body_pos: torch.Tensor
+    body_quat: torch.Tensor
+    body_lin_vel: torch.Tensor
+    body_ang_vel: torch.Tensor
+    root_ang_vel_local: torch.Tensor
+    joint_ang_vel: torch.Tensor
+
+    def index(self, idx: torch.Tensor) -> "ReferenceFrames":
+        """The rows ``idx`` of every field."""
+        return ReferenceFrames(**{f.name: getattr(self, f.name)[idx] for f in fields(self)})
+
+    def sim_q(self) -> torch.Tensor:
+        """Generalized positions in the simulator's layout, ``[k, 7 + 4 (J - 1)]``."""
+        k = self.root_pos.shape[0]
+        return torch.cat([self.root_pos, self.local_quat[:, 0], self.local_quat[:, 1:].reshape(k, -1)], -1)
+
+    def sim_qd(self) -> torch.Tensor:
+        """Generalized velocities in the simulator's layout, ``[k, 6 + 3 (J - 1)]``: root linear
+        velocity (world), root angular velocity (root frame), joint velocities (child frames)."""
+        k = self.root_pos.shape[0]
+        return torch.cat([self.body_lin_vel[:, 0], self.root_ang_vel_local, self.joint_ang_vel.reshape(k, -1)], -1)
+
+
+def _central(x: np.ndarray, fps: float) -> np.ndarray:
+    """Central finite differences along axis 0 (one-sided at the ends), times ``fps``."""
+    if x.shape[0] == 1:
+        return np.zeros_like(x)
+    v = np.empty_like(x)
+    v[1:-1] = (x[2:] - x[:-2]) * (0.5 * fps)
+    v[0] = (x[1] - x[0]) * fps
+    v[-1] = (x[-1] - x[-2]) * fps
+    return v
+
+
+def _rot_rate(q: np.ndarray, fps: float, world: bool) -> np.ndarray:
+    """Angular velocity (T, ..., 3) of unit quaternions (T, ..., 4) by finite differences.
+
+    The world-frame rate is the rotation vector of ``q(t+1) q(t-1)^*`` over the time between the
+    two frames (one-sided at the ends); with ``world`` False it is expressed in the moving frame
+    ``q(t)`` (exact for constant rates in either frame).
+    """
+    T = q.shape[0]
+    if T == 1:
+        return np.zeros(q.shape[:-1] + (3,))
+    prev = np.concatenate([q[:1], q[:-2], q[-2:-1]], 0)
+    nxt = np.concatenate([q[1:2], q[2:], q[-1:]], 0)
+    span = np.full((T,) + (1,) * (q.ndim - 1), 2.0 / fps)
+    span[0] = span[-1] = 1.0 / fps
+    w = rot.quat_to_rotvec(rot.quat_mul(nxt, rot.quat_conj(prev))) / span
+    return w if world else rot.quat_rotate_inv(q, w)
+
+
+def load_corpus_motions(corpus: str | Path, split: str = "train", max_clips: int | None = None) -> list[Motion]:
+    """The motions of one split of a corpus folder (``index.json`` + ``motions/<id>.npz``)."""
+    corpus = Path(corpus)
+    index = corpus / "index.json"
+    if not index.is_file():
+        raise FileNotFoundError(f"corpus: no index.json in {str(corpus)!r}")
+    with open(index) as f:
+        data = json.load(f)
+    if split not in ("train", "val", "test", "all"):
+        raise ValueError(f"split: expected 'train', 'val', 'test' or 'all', got {split!r}")
+    clips = [c for c in data.get("clips", []) if split == "all" or c.get("split") == split]
+    if max_clips is not None:
+        clips = clips[:max_clips]
+    if not clips:
+        raise ValueError(f"corpus: no clips of split {split!r} in {str(index)!r}")
+    motions = []
+    for c in clips:
+        m = Motion.load(corpus / c["motion"])
+        m.name = m.name or c["id"]
+        motions.append(m)
+    return motions
+
+
+class MotionLibrary:
+    """Reference motions on one device (see the module docstring).
+
+    Args:
+        motions: the clips, all at one fps, each at least 2 frames long.
+        device: torch device of the tensors.
+        offsets: rest offsets (24, 3) in SMPL order of the body the references are for (the
+            simulated body's); the references' world positions are recomputed on it.
+    """
+
+    def __init__(self, motions: list[Motion], device: str | torch.device = "cpu",
+                 offsets: np.ndarray = skeleton.REST_OFFSETS) -> None:
+        if not motions:
+            raise ValueError("motions: expected at least one Motion, got none")
+        fps = float(motions[0].fps)
+        for i, m in enumerate(motions):
+            if not isinstance(m, Motion):
+                raise ValueError(f"motions[{i}]: expected a Motion, got {type(m).__name__}")
+            if m.fps != fps:
+                raise ValueError(f"motions[{i}]: expected {fps} fps like motions[0], got {m.fps}")
+            if m.num_frames < 2:
+                raise ValueError(f"motions[{i}] ({m.name!r}): expected at least 2 frames, got {m.num_frames}")
+        self.fps = fps
+        self.device = torch.device(device)
+        self.names = [m.name for m in motions]
+        order = skeleton.DFS_TO_SMPL
+        cols: dict[str, list[np.ndarray]] = {f.name: [] for f in fields(ReferenceFrames)}
+        for m in motions:
+            local = rot.quat_continuous(m.joint_quat, axis=0)
+            pos, glob = forward_kinematics(m.root_pos, local, offsets)
+            glob = rot.quat_continuous(glob, axis=0)
+            local, pos, glob = local[:, order], pos[:, order], glob[:, order]
+            cols["root_pos"].append(m.root_pos)
+            cols["root_quat"].append(local[:, 0])
+            cols["local_quat"].append(local)
+            cols["body_pos"].append(pos)
+            cols["body_quat"].append(glob)
+            cols["body_lin_vel"].append(_central(pos, fps))
+            cols["body_ang_vel"].append(_rot_rate(glob, fps, world=True))
+            cols["root_ang_vel_local"].append(_rot_rate(local[:, 0], fps, world=False))
+            cols["joint_ang_vel"].append(_rot_rate(local[:, 1:], fps, world=False))
+        self.data = ReferenceFrames(**{
+            k: torch.as_tensor(np.concatenate(v, 0), dtype=torch.float32, device=self.device) for k, v in cols.items()
+        })
+        lengths = np.array([m.num_frames for m in motions], dtype=np.int64)
+        self.clip_length = torch.as_tensor(lengths, device=self.device)
+        self.clip_offset = torch.as_tensor(np.concatenate([[0], np.cumsum(lengths)[:-1]]), device=self.device)
+        # start frames: every frame with a successor; cumulative counts for sampling
+        starts = lengths - 1
+        self._start_cum = torch.as_tensor(np.cumsum(starts), device=self.device)
+        self._num_starts = int(starts.sum())
+
+    @classmethod
+    def from_corpus(cls, corpus: str | Path, split: str = "train", device: str | torch.device = "cpu",
+                    offsets: np.ndarray = skeleton.REST_OFFSETS, max_clips: int | None = None) -> "MotionLibrary":
+        """The library of one split of a corpus folder (see :func:`load_corpus_motions`)."""
+        return cls(load_corpus_motions(corpus, split, max_clips), device, offsets)
+
+    @property
+    def num_clips(self) -> int:
+        return int(self.clip_length.shape[0])
+
+    @property
+    def num_frames(self) -> int:
+        """Frames in all clips together."""
+        return int(self.data.root_pos.shape[0])
+
+    def sample_starts(self, seed: int, env_ids: torch.Tensor, episode: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
+        """(clip ``[k]``, start frame ``[k]``) for envs ``env_ids`` ``[k]`` in episodes ``episode`` ``[k]``."""
+        u = hash_uniform(seed, env_ids, episode, stream=1)
+        j = (u.to(torch.float64) * self._num_starts).to(torch.int64).clamp_(0, self._num_starts - 1)
+        clip = torch.searchsorted(self._start_cum, j, right=True)
+        before = torch.where(clip > 0, self._start_cum[(clip - 1).clamp_min(0)], torch.zeros_like(j))
+        return clip, j - before
+
+    def global_frame(self, clip: torch.Tensor, frame: torch.Tensor) -> torch.Tensor:
+        """Global frame index ``[k]`` of (clip, frame), frames clamped to the clip's last."""
+        f = torch.minimum(frame, self.clip_length[clip] - 1).clamp_min(0)
+        return self.clip_offset[clip] + f
+
+    def frames(self, clip: torch.Tensor, frame: torch.Tensor) -> ReferenceFrames:
+        """Reference data of (clip ``[k]``, frame ``[k]``); frames past a clip's end give its last."""
+        return self.data.index(self.global_frame(clip, frame))
