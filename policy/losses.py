@@ -52,11 +52,13 @@ def gae(rewards: torch.Tensor, values: torch.Tensor, next_value: torch.Tensor, t
             raise ValueError(f"{name}: expected shape [T, B] = {(T, B)}, got {tuple(x.shape)}")
     if tuple(next_value.shape) != (B,):
         raise ValueError(f"next_value: expected shape [B] = ({B},), got {tuple(next_value.shape)}")
-    term = terminated.to(values.dtype)
-    trunc = truncated.to(values.dtype) * (1.0 - term)
-    cont = (1.0 - term) * (1.0 - trunc)
+    trunc_b = truncated & ~terminated
+    cont_b = ~(terminated | truncated)
+    cont = cont_b.to(values.dtype)
     next_values = torch.cat([values[1:], next_value[None]], 0)
-    bootstrap = cont * next_values + trunc * final_values
+    # selected with where (not multiplied by 0/1) so values that are not read cannot leak in
+    zero = torch.zeros((), dtype=values.dtype, device=values.device)
+    bootstrap = torch.where(cont_b, next_values, torch.where(trunc_b, final_values, zero))
     deltas = rewards + gamma * bootstrap - values
     adv = torch.zeros_like(values)
     last = torch.zeros_like(next_value)

@@ -19,7 +19,8 @@ def test_gae_termination_and_truncation_hand_computed():
     next_value = torch.tensor([2.0, 1.0, 7.0])
     terminated = torch.tensor([[False, True, False], [False, False, False], [False, False, True]])
     truncated = torch.tensor([[False, False, False], [False, True, False], [False, False, True]])
-    final_values = torch.tensor([[9.0, 9.0, 9.0], [9.0, 4.0, 9.0], [9.0, 9.0, 10.0]])
+    nan = float("nan")  # never read: where nothing is truncated, or where termination wins
+    final_values = torch.tensor([[nan, nan, nan], [nan, 4.0, nan], [nan, nan, 10.0]])
     adv, ret = gae(rewards, values, next_value, terminated, truncated, final_values, gamma=0.9, lam=0.5)
     # env 0: deltas 1.4, 2.35, 3.3; A2 = 3.3, A1 = 2.35 + 0.45 * 3.3, A0 = 1.4 + 0.45 * A1
     # env 1: deltas 0, 1 + 0.9 * 4 - 1 = 3.6, 0.9; the recursion stops at both ends

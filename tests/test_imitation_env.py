@@ -1,0 +1,116 @@
+"""ImitationEnv on the Warp humanoid (CPU): shapes, the reward on the reference, failures, PPO smoke run."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+import torch
+
+from warp_physdiff.imitation.env import ACT_DIM, ImitationEnv, ImitationEnvConfig
+from warp_physdiff.imitation.library import MotionLibrary
+from warp_physdiff.imitation.reward import imitation_reward
+from warp_physdiff.motion import rotations as rot
+from warp_physdiff.motion.motion import Motion
+from warp_physdiff.policy import Args, train
+
+
+def _walk(T=40, speed=1.0):
+    """A synthetic stride: root forward at ``speed`` m/s, hips swinging +-0.3 rad at 1 Hz, knees bending."""
+    t = np.arange(T) / 30.0
+    q = np.tile(rot.quat_identity((24,)), (T, 1, 1))
+    y = np.array([0.0, 1.0, 0.0])
+    swing = 0.3 * np.sin(2 * np.pi * t)
+    q[:, 1] = rot.quat_from_axis_angle(y, -swing)  # L_Hip
+    q[:, 2] = rot.quat_from_axis_angle(y, swing)  # R_Hip
+    q[:, 4] = rot.quat_from_axis_angle(y, 0.3 + 0.3 * np.sin(2 * np.pi * t + 1.0))  # L_Knee
+    q[:, 5] = rot.quat_from_axis_angle(y, 0.3 - 0.3 * np.sin(2 * np.pi * t + 1.0))  # R_Knee
+    q[:, 16] = rot.quat_from_axis_angle(np.array([1.0, 0.0, 0.0]), -1.2)  # arms down
+    q[:, 17] = rot.quat_from_axis_angle(np.array([1.0, 0.0, 0.0]), 1.2)
+    root = np.stack([speed * t, np.zeros(T), np.full(T, 0.93)], -1)
+    return Motion(30.0, root, q, name="walk")
+
+
+def _still(T=40):
+    q = np.tile(rot.quat_identity((24,)), (T, 1, 1))
+    return Motion(30.0, np.tile([0.0, 0.0, 0.95], (T, 1)), q, name="still")
+
+
+@pytest.fixture(scope="module")
+def env():
+    lib = MotionLibrary([_walk(), _still()])
+    return ImitationEnv(lib, num_envs=6, config=ImitationEnvConfig(seed=3))
+
+
+def test_shapes_dtypes_and_truncation_flags(env):
+    obs = env.reset()
+    assert obs.shape == (6, 790) and obs.dtype == torch.float32 and env.act_dim == ACT_DIM == 75
+    obs, r, term, trunc, info = env.step(torch.zeros(6, 75))
+    assert obs.shape == (6, 790) and r.shape == (6,) and r.dtype == torch.float32
+    assert term.dtype == torch.bool and trunc.dtype == torch.bool and info["final_obs"].shape == (6, 790)
+    assert torch.isfinite(obs).all() and torch.isfinite(r).all()
+    assert set(info["log"]) >= {"nonfinite", "terminated", "joint_error_m", "r_pose", "wrench_penalty"}
+    with pytest.raises(ValueError, match=r"action: expected shape \[6, 75\]"):
+        env.step(torch.zeros(6, 74))
+
+
+@pytest.mark.parametrize("clip,bound", [(1, 0.97), (0, 0.6)])
+def test_first_step_reward_on_the_reference_with_zero_action(env, clip, bound):
+    # Zero action = PD targets on the next reference frame, no wrench. Standing still (T-pose):
+    # measured 0.983 (the arms sag under gravity). The synthetic walk started mid-stride:
+    # measured 0.66-0.80 -- PD alone lags the moving reference (the policy learns the offsets),
+    # and the reset lift of 1-3 cm (its feet go 2 cm into the ground) costs position reward.
+    env.reset_to(torch.full((6,), clip), torch.tensor([0, 3, 7, 12, 20, 30]))
+    _, r, term, _, info = env.step(torch.zeros(6, 75))
+    assert not term.any()
+    assert r.min().item() > bound, r
+    assert info["joint_error"].max().item() < 0.05
+
+
+def test_reset_state_is_the_reference_with_its_velocities(env):
+    env.reset_to(torch.zeros(6, dtype=torch.long), torch.tensor([5, 6, 7, 8, 9, 10]), lift=False)
+    ref = env.library.frames(env.clip, env.frame)
+    t = env.state.torch()
+    torch.testing.assert_close(t.body_pos, ref.body_pos, rtol=0, atol=1e-5)
+    torch.testing.assert_close(t.qd, ref.sim_qd(), rtol=0, atol=1e-6)
+    # kinematic body velocities from qd agree with finite differences of the positions
+    assert (t.body_lin_vel - ref.body_lin_vel).abs().max() < 0.05
+    lifted = env.lift(ref)
+    assert (lifted >= 0).all()
+    # the reward of the simulator's own state (its kinematics) against the reference is 1
+    B = env.num_envs
+    r, _ = imitation_reward(rot.quat_normalize(t.q[:, 7:].reshape(B, 23, 4)), ref.local_quat[:, 1:],
+                            t.qd[:, 6:].reshape(B, 23, 3), ref.joint_ang_vel, t.body_pos, ref.body_pos,
+                            t.body_quat, ref.body_quat, torch.zeros(B, 6))
+    assert r.min().item() > 1.0 - 1e-4
+
+
+def test_failures_terminate_and_nonfinite_envs_never_leak(env):
+    env.reset_to(torch.zeros(6, dtype=torch.long), torch.full((6,), 4))
+    t = env.state.torch()
+    t.q[1, 0] += 1.0  # 1 m off the reference: mean joint error > 0.5 m
+    t.q[2, 0] = float("nan")  # a simulation gone non-finite
+    t.qd[2, 10] = float("inf")
+    ep_before = env.episode_count.clone()
+    obs, r, term, trunc, info = env.step(torch.zeros(6, 75))
+    assert term.tolist() == [False, True, True, False, False, False]
+    assert info["nonfinite"].tolist() == [False, False, True, False, False, False]
+    assert r[2].item() == 0.0 and torch.isfinite(obs).all() and torch.isfinite(info["final_obs"]).all()
+    assert info["log"]["nonfinite"].item() == 1.0
+    assert (env.episode_count - ep_before).tolist() == [0, 1, 1, 0, 0, 0]
+    assert env.state.torch().nonfinite.sum().item() == 0 and torch.isfinite(env.state.torch().q).all()
+    assert r[0].item() > 0.6
+
+
+def test_ppo_smoke_run_and_resume(tmp_path):
+    lib = MotionLibrary([_walk()])
+    args = Args(seed=0, epochs=2, num_steps=4, update_epochs=2, minibatch_size=16, hidden=(32, 32), progress_bar=False)
+
+    def make():
+        return ImitationEnv(lib, num_envs=8, config=ImitationEnvConfig(seed=1))
+
+    res = train(make(), args, run_dir=tmp_path / "run", extra={"env": make().config_dict()})
+    assert res.epoch == 2 and res.checkpoint is not None
+    assert all(np.isfinite(v) for m in res.metrics for v in m.values())
+    assert 0.0 < res.metrics[-1]["charts/mean_reward"] <= 1.0
+    more = train(make(), Args(**{**args.__dict__, "epochs": 3}), run_dir=tmp_path / "run", resume=True)
+    assert more.epoch == 3 and len(more.metrics) == 1

@@ -1,0 +1,297 @@
+""":class:`ImitationEnv`: many humanoids on one device, each tracking a reference clip.
+
+The env PPO trains (:mod:`warp_physdiff.policy`'s interface: ``reset``, ``step``, ``num_envs``,
+``obs_dim``, ``act_dim``, ``device``, ``info["final_obs"]``, ``state_dict``).
+
+Episodes
+--------
+Each episode starts at a random (clip, frame) of the :class:`MotionLibrary` (counter-based per
+env and episode, see there) with *reference-state initialisation*: the simulated state is the
+reference frame, with its finite-difference velocities, lifted straight up just enough that no
+contact point is below the ground (plus ``init_clearance``). The policy acts at 30 Hz; the
+simulator integrates at ``1 / (60 substeps)`` s.
+
+* **terminated** (a failure): the mean joint position error to the reference exceeds
+  ``termination_distance`` (0.5 m), or the env's simulation became non-finite (NaN/inf; counted
+  in ``info["log"]["nonfinite"]``, its reward set to 0 and its observation to 0, so it never
+  poisons the batch or the running statistics);
+* **truncated**: the episode reached ``episode_frames`` (the 32-frame training horizon) or the
+  reference clip's last frame; PPO bootstraps these from ``info["final_obs"]``.
+
+Ended envs are reset inside :meth:`ImitationEnv.step` (every env's reset state is computed each
+step and selected with a mask, so the step never synchronises with the host).
+
+Action (``act_dim = 75``)
+-------------------------
+* ``action[:, :69]``: 23 rotation vectors (depth-first bodies 1..23) times ``action_scale`` [rad],
+  applied as offsets on the next reference frame's local rotations,
+  ``target_j = r_ref_j(t+1) exp(a_j)`` (in the child frame): the PD targets;
+* ``action[:, 69:75]``: the residual root wrench, clipped to [-1, 1] and scaled by
+  ``wrench_force_limit`` [N] (3 force components) and ``wrench_torque_limit`` [N m] (3 torque
+  components), given in the root's heading frame and rotated to the world for the simulator.
+
+Reward: :func:`warp_physdiff.imitation.reward.imitation_reward` against the reference frame the
+step reaches. Observation: :func:`warp_physdiff.imitation.observation.imitation_observation`.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+import torch
+import warp as wp
+
+from ..body.spec import BodySpec, default_body
+from ..motion import rotations as rot
+from ..sim import Model, SimConfig, Simulator
+from .library import MotionLibrary, ReferenceFrames
+from .observation import imitation_observation, observation_dim
+from .reward import RewardConfig, imitation_reward
+
+__all__ = ["ImitationEnvConfig", "ImitationEnv", "ACT_DIM", "NUM_JOINT_ACTIONS"]
+
+NUM_JOINT_ACTIONS = 69
+"""Rotation-vector offsets: 23 ball joints x 3."""
+ACT_DIM = NUM_JOINT_ACTIONS + 6
+"""Joint offsets plus the 6-D residual root wrench."""
+
+
+@dataclass(frozen=True)
+class ImitationEnvConfig:
+    """Settings of :class:`ImitationEnv`."""
+
+    episode_frames: int = 32
+    """training horizon: episodes are truncated after this many policy steps"""
+    num_future_frames: int = 1
+    """reference frames in the observation (the next ones)"""
+    action_scale: float = 1.0
+    """joint-offset action units [rad]"""
+    wrench_force_limit: float = 300.0
+    """bound of each residual root force component [N] (ours)"""
+    wrench_torque_limit: float = 100.0
+    """bound of each residual root torque component [N m] (ours)"""
+    termination_distance: float = 0.5
+    """terminate when the mean joint position error exceeds this [m]"""
+    init_clearance: float = 0.005
+    """height left between the lowest contact point and the ground at a reset [m]"""
+    seed: int = 0
+    """seed of the episodes' (clip, start frame) draws"""
+    env_id_offset: int = 0
+    """global id of this env's first env (several devices: distinct, contiguous ranges)"""
+    reward: RewardConfig = field(default_factory=RewardConfig)
+    """reward weights and scales"""
+    sim: SimConfig = field(default_factory=SimConfig)
+    """simulator options (substeps, contact, CUDA graph)"""
+
+    def __post_init__(self) -> None:
+        if self.episode_frames < 1:
+            raise ValueError(f"ImitationEnvConfig.episode_frames: expected >= 1, got {self.episode_frames}")
+        if self.num_future_frames < 1:
+            raise ValueError(f"ImitationEnvConfig.num_future_frames: expected >= 1, got {self.num_future_frames}")
+        for name in ("action_scale", "termination_distance"):
+            if not getattr(self, name) > 0:
+                raise ValueError(f"ImitationEnvConfig.{name}: expected a positive number, got {getattr(self, name)!r}")
+        for name in ("wrench_force_limit", "wrench_torque_limit", "init_clearance"):
+            if not getattr(self, name) >= 0:
+                raise ValueError(f"ImitationEnvConfig.{name}: expected a non-negative number, got {getattr(self, name)!r}")
+
+
+class ImitationEnv:
+    """Vectorized motion imitation on the Warp humanoid (see the module docstring).
+
+    Args:
+        library: the reference clips (on ``device``; built with the body's rest offsets).
+        num_envs: parallel envs B.
+        config: settings.
+        body: the simulated humanoid (default: SMPL mean shape).
+        device: Warp / torch device ("cpu", "cuda:0").
+    """
+
+    def __init__(self, library: MotionLibrary, num_envs: int, config: ImitationEnvConfig = ImitationEnvConfig(),
+                 body: BodySpec | None = None, device: str = "cpu") -> None:
+        if not isinstance(library, MotionLibrary):
+            raise ValueError(f"library: expected a MotionLibrary, got {type(library).__name__}")
+        if abs(library.fps - 30.0) > 1e-6:
+            raise ValueError(f"library: expected references at 30 fps (the policy rate), got {library.fps}")
+        if not (isinstance(num_envs, (int, np.integer)) and num_envs >= 1):
+            raise ValueError(f"num_envs: expected a positive integer, got {num_envs!r}")
+        self.config = config
+        self.library = library
+        self.body = body or default_body()
+        self.model = Model.from_spec(self.body, num_envs=int(num_envs), device=device, config=config.sim)
+        self.sim = Simulator(self.model)
+        self.device = torch.device(wp.device_to_torch(self.model.device))
+        if library.device != self.device:
+            raise ValueError(f"library: expected tensors on {self.device}, got {library.device}")
+        self.num_envs = int(num_envs)
+        self.obs_dim = observation_dim(config.num_future_frames)
+        self.act_dim = ACT_DIM
+        self._states = [self.sim.make_state(), self.sim.make_state()]
+        self._control = self.sim.make_control()
+        self._ctrl = self._control.torch()
+        B, dev = self.num_envs, self.device
+        self.env_ids = torch.arange(B, device=dev, dtype=torch.int64) + int(config.env_id_offset)
+        self.clip = torch.zeros(B, dtype=torch.int64, device=dev)
+        self.frame = torch.zeros(B, dtype=torch.int64, device=dev)
+        self.episode_step = torch.zeros(B, dtype=torch.int64, device=dev)
+        self.episode_count = torch.zeros(B, dtype=torch.int64, device=dev)
+        # contact points (body, point in the body frame, radius) for the reset lift
+        start = wp.to_torch(self.model.body_point_start).to(torch.int64)
+        count = wp.to_torch(self.model.body_point_count).to(torch.int64)
+        self._point_body = torch.repeat_interleave(torch.arange(len(count), device=dev), count)
+        self._point_pos = wp.to_torch(self.model.point_pos)[: int(count.sum().item())].clone()
+        self._point_radius = wp.to_torch(self.model.point_radius)[: self._point_pos.shape[0]].clone()
+        del start
+        wl = [config.wrench_force_limit] * 3 + [config.wrench_torque_limit] * 3
+        self._wrench_limit = torch.tensor(wl, device=dev, dtype=torch.float32)
+
+    # ------------------------------------------------------------------------------ helpers
+    @property
+    def state(self):
+        """The current simulator :class:`State`."""
+        return self._states[0]
+
+    def _future(self, clip: torch.Tensor, frame: torch.Tensor) -> list[ReferenceFrames]:
+        return [self.library.frames(clip, frame + k) for k in range(1, self.config.num_future_frames + 1)]
+
+    def _obs(self, state) -> torch.Tensor:
+        t = state.torch()
+        return imitation_observation(t.body_pos, t.body_quat, t.body_lin_vel, t.body_ang_vel,
+                                     self._future(self.clip, self.frame))
+
+    def lift(self, ref: ReferenceFrames) -> torch.Tensor:
+        """Upward shift [m] ``[k]`` that leaves ``init_clearance`` under the lowest contact point of ``ref``."""
+        pb = self._point_body
+        pts = ref.body_pos[:, pb] + rot.quat_rotate(ref.body_quat[:, pb], self._point_pos.expand(ref.body_pos.shape[0], -1, 3))
+        low = (pts[..., 2] - self._point_radius).amin(-1)
+        return (self.model.config.ground_height + self.config.init_clearance - low).clamp_min(0.0)
+
+    def _write_state(self, state, mask: torch.Tensor, q: torch.Tensor, qd: torch.Tensor) -> None:
+        """Set envs ``mask`` of ``state`` to ``q``, ``qd`` on the device and refresh body poses."""
+        t = state.torch()
+        m = mask[:, None]
+        t.q.copy_(torch.where(m, q, t.q))
+        t.qd.copy_(torch.where(m, qd, t.qd))
+        t.nonfinite.copy_(torch.where(mask, torch.zeros_like(t.nonfinite), t.nonfinite))
+        # body poses and velocities from q, qd (the simulator's kinematics pass; no host sync)
+        self.sim._kinematics(state)
+
+    def _reset_mask(self, mask: torch.Tensor) -> None:
+        """Start new episodes in envs ``mask`` (computed for every env, selected by the mask)."""
+        ep = self.episode_count + mask.to(torch.int64)
+        clip, frame = self.library.sample_starts(self.config.seed, self.env_ids, ep)
+        self.clip = torch.where(mask, clip, self.clip)
+        self.frame = torch.where(mask, frame, self.frame)
+        self.episode_step = torch.where(mask, torch.zeros_like(self.episode_step), self.episode_step)
+        self.episode_count = ep
+        ref = self.library.frames(self.clip, self.frame)
+        q = ref.sim_q()
+        q[:, 2] += self.lift(ref)
+        self._write_state(self.state, mask, q, ref.sim_qd())
+
+    # ------------------------------------------------------------------------------ the env
+    def reset(self) -> torch.Tensor:
+        """Start a new episode in every env; returns the observations ``[B, obs_dim]``."""
+        self._reset_mask(torch.ones(self.num_envs, dtype=torch.bool, device=self.device))
+        return self._obs(self.state)
+
+    def reset_to(self, clip: torch.Tensor, frame: torch.Tensor, lift: bool = True) -> torch.Tensor:
+        """Put every env on (clip ``[B]``, frame ``[B]``) of the library; returns the observations."""
+        self.clip = clip.to(self.device, torch.int64).clone()
+        self.frame = frame.to(self.device, torch.int64).clone()
+        self.episode_step.zero_()
+        ref = self.library.frames(self.clip, self.frame)
+        q = ref.sim_q()
+        if lift:
+            q[:, 2] += self.lift(ref)
+        self._write_state(self.state, torch.ones(self.num_envs, dtype=torch.bool, device=self.device), q, ref.sim_qd())
+        return self._obs(self.state)
+
+    def apply_action(self, action: torch.Tensor) -> torch.Tensor:
+        """Write PD targets and the root wrench of ``action`` ``[B, 75]`` into the control;
+        returns the clipped normalised wrench ``[B, 6]``."""
+        B = self.num_envs
+        if tuple(action.shape) != (B, ACT_DIM):
+            raise ValueError(f"action: expected shape [{B}, {ACT_DIM}], got {tuple(action.shape)}")
+        action = action.to(self.device, torch.float32)
+        ref_next = self.library.frames(self.clip, self.frame + 1)
+        offs = rot.quat_from_rotvec(action[:, :NUM_JOINT_ACTIONS].reshape(B, 23, 3) * self.config.action_scale)
+        self._ctrl.joint_target.copy_(rot.quat_mul(ref_next.local_quat[:, 1:], offs))
+        w = action[:, NUM_JOINT_ACTIONS:].clamp(-1.0, 1.0)
+        h = rot.quat_heading(self.state.torch().body_quat[:, 0])
+        wrench = w * self._wrench_limit
+        self._ctrl.root_wrench.copy_(torch.cat([rot.quat_rotate(h, wrench[:, :3]), rot.quat_rotate(h, wrench[:, 3:])], -1))
+        return w
+
+    def step(self, action: torch.Tensor):
+        """One 30 Hz step of every env; returns ``(obs, reward, terminated, truncated, info)``.
+
+        ``info``: ``final_obs`` ``[B, obs_dim]`` (before resets), ``nonfinite`` ``[B]`` bool,
+        ``joint_error`` ``[B]`` mean joint position error [m], ``clip``/``frame`` ``[B]`` the
+        reference reached, and ``log`` (scalar means for TensorBoard).
+        """
+        w = self.apply_action(action)
+        s_in, s_out = self._states
+        self.sim.step(s_in, s_out, self._control)
+        self._states = [s_out, s_in]
+        self.frame = self.frame + 1
+        self.episode_step = self.episode_step + 1
+        ref = self.library.frames(self.clip, self.frame)
+        t = s_out.torch()
+        B = self.num_envs
+        local = rot.quat_normalize(t.q[:, 7:].reshape(B, 23, 4))
+        reward, terms = imitation_reward(local, ref.local_quat[:, 1:], t.qd[:, 6:].reshape(B, 23, 3), ref.joint_ang_vel,
+                                         t.body_pos, ref.body_pos, t.body_quat, ref.body_quat, w, self.config.reward)
+        joint_error = (t.body_pos - ref.body_pos).norm(dim=-1).mean(-1)
+        bad = (t.nonfinite != 0) | ~torch.isfinite(reward) | ~torch.isfinite(joint_error)
+        obs = self._obs(s_out)
+        bad = bad | ~torch.isfinite(obs).all(-1)
+        final_obs = torch.where(bad[:, None], torch.zeros_like(obs), obs)
+        reward = torch.where(bad, torch.zeros_like(reward), reward)
+        terminated = bad | (joint_error > self.config.termination_distance)
+        at_end = self.frame >= self.library.clip_length[self.clip] - 1
+        truncated = ~terminated & ((self.episode_step >= self.config.episode_frames) | at_end)
+        clip_reached, frame_reached = self.clip, self.frame
+        done = terminated | truncated
+        self._reset_mask(done)
+        obs = torch.where(done[:, None], self._obs(self.state), obs)
+        zero = torch.zeros((), device=self.device)
+        info = {
+            "final_obs": final_obs,
+            "nonfinite": bad,
+            "joint_error": torch.where(bad, zero, joint_error),
+            "clip": clip_reached,
+            "frame": frame_reached,
+            "log": {
+                "nonfinite": bad.to(torch.float32).sum(),
+                "terminated": terminated.to(torch.float32).mean(),
+                "joint_error_m": torch.where(bad, zero, joint_error).mean(),
+                **{k: torch.where(bad, zero, v).mean() for k, v in terms.items()},
+            },
+        }
+        return obs, reward, terminated, truncated, info
+
+    # -------------------------------------------------------------------------- checkpoints
+    def state_dict(self) -> dict:
+        """Episode counters, references in use and the simulation state (``q``, ``qd``)."""
+        t = self.state.torch()
+        return {"clip": self.clip.clone(), "frame": self.frame.clone(), "episode_step": self.episode_step.clone(),
+                "episode_count": self.episode_count.clone(), "q": t.q.clone(), "qd": t.qd.clone(),
+                "nonfinite": t.nonfinite.clone()}
+
+    def load_state_dict(self, s: dict) -> None:
+        """Restore a :meth:`state_dict` (same number of envs)."""
+        if tuple(s["clip"].shape) != (self.num_envs,):
+            raise ValueError(f"state: expected {self.num_envs} envs, got {tuple(s['clip'].shape)}")
+        for k in ("clip", "frame", "episode_step", "episode_count"):
+            setattr(self, k, s[k].to(self.device, torch.int64).clone())
+        all_envs = torch.ones(self.num_envs, dtype=torch.bool, device=self.device)
+        self._write_state(self.state, all_envs, s["q"].to(self.device), s["qd"].to(self.device))
+        self.state.torch().nonfinite.copy_(s["nonfinite"].to(self.device))
+
+    def config_dict(self) -> dict:
+        """The env's settings as JSON-like data (saved with checkpoints)."""
+        import dataclasses
+
+        return {"obs_dim": self.obs_dim, "act_dim": self.act_dim, "config": dataclasses.asdict(self.config)}
