@@ -72,6 +72,10 @@ def test_reward_hand_computed():
     r3, _ = imitation_reward(sim["local_quat"], ref["local_quat"], sim["joint_vel"], ref["joint_vel"],
                              sim["body_pos"], ref["body_pos"], sim["body_quat"], ref["body_quat"], config=cfg)
     assert r3.item() == pytest.approx(math.exp(-0.6), abs=1e-9)
+    cfg = RewardConfig(w_pose=0.0, w_vel=0.0, w_pos=1.0, w_rot=0.0, joint_mean=True)
+    r4, t4 = imitation_reward(sim["local_quat"], ref["local_quat"], sim["joint_vel"], ref["joint_vel"],
+                              sim["body_pos"], ref["body_pos"], sim["body_quat"], ref["body_quat"], config=cfg)
+    assert t4["err_pos"].item() == pytest.approx(0.01 / 24) and r4.item() == pytest.approx(math.exp(-100 * 0.01 / 24))
 
 
 def _lib():

@@ -36,6 +36,7 @@ step reaches. Observation: :func:`warp_physdiff.imitation.observation.imitation_
 
 from __future__ import annotations
 
+import dataclasses
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -65,8 +66,8 @@ class ImitationEnvConfig:
     """training horizon: episodes are truncated after this many policy steps"""
     num_future_frames: int = 1
     """reference frames in the observation (the next ones)"""
-    action_scale: float = 1.0
-    """joint-offset action units [rad]"""
+    action_scale: float = 0.5
+    """joint-offset action units [rad] (ours: the policy's 0.173 noise is then ~0.09 rad)"""
     wrench_force_limit: float = 300.0
     """bound of each residual root force component [N] (ours)"""
     wrench_torque_limit: float = 100.0
@@ -83,6 +84,22 @@ class ImitationEnvConfig:
     """reward weights and scales"""
     sim: SimConfig = field(default_factory=SimConfig)
     """simulator options (substeps, contact, CUDA graph)"""
+
+    @staticmethod
+    def from_dict(d: dict) -> "ImitationEnvConfig":
+        """Rebuild a config from ``dataclasses.asdict`` output (unknown keys raise ``ValueError``)."""
+        names = {f.name for f in dataclasses.fields(ImitationEnvConfig)}
+        extra = set(d) - names
+        if extra:
+            raise ValueError(f"config: unknown ImitationEnvConfig fields {sorted(extra)}")
+        kw = dict(d)
+        if "reward" in kw:
+            kw["reward"] = RewardConfig(**kw["reward"])
+        if "sim" in kw:
+            sim = dict(kw["sim"])
+            sim["gravity"] = tuple(sim.get("gravity", SimConfig().gravity))
+            kw["sim"] = SimConfig(**sim)
+        return ImitationEnvConfig(**kw)
 
     def __post_init__(self) -> None:
         if self.episode_frames < 1:
@@ -136,13 +153,12 @@ class ImitationEnv:
         self.frame = torch.zeros(B, dtype=torch.int64, device=dev)
         self.episode_step = torch.zeros(B, dtype=torch.int64, device=dev)
         self.episode_count = torch.zeros(B, dtype=torch.int64, device=dev)
-        # contact points (body, point in the body frame, radius) for the reset lift
-        start = wp.to_torch(self.model.body_point_start).to(torch.int64)
+        # contact points (body, point in the body frame, radius) for the reset lift; the model
+        # stores each body's points contiguously, bodies in order
         count = wp.to_torch(self.model.body_point_count).to(torch.int64)
         self._point_body = torch.repeat_interleave(torch.arange(len(count), device=dev), count)
         self._point_pos = wp.to_torch(self.model.point_pos)[: int(count.sum().item())].clone()
         self._point_radius = wp.to_torch(self.model.point_radius)[: self._point_pos.shape[0]].clone()
-        del start
         wl = [config.wrench_force_limit] * 3 + [config.wrench_torque_limit] * 3
         self._wrench_limit = torch.tensor(wl, device=dev, dtype=torch.float32)
 
@@ -155,8 +171,10 @@ class ImitationEnv:
     def _future(self, clip: torch.Tensor, frame: torch.Tensor) -> list[ReferenceFrames]:
         return [self.library.frames(clip, frame + k) for k in range(1, self.config.num_future_frames + 1)]
 
-    def _obs(self, state) -> torch.Tensor:
-        t = state.torch()
+    def observation(self, state=None) -> torch.Tensor:
+        """Observations ``[B, obs_dim]`` of ``state`` (default: the current one) against the
+        references that follow each env's current frame."""
+        t = (state or self.state).torch()
         return imitation_observation(t.body_pos, t.body_quat, t.body_lin_vel, t.body_ang_vel,
                                      self._future(self.clip, self.frame))
 
@@ -178,35 +196,37 @@ class ImitationEnv:
         self.sim._kinematics(state)
 
     def _reset_mask(self, mask: torch.Tensor) -> None:
-        """Start new episodes in envs ``mask`` (computed for every env, selected by the mask)."""
+        """Start new episodes in envs ``mask`` (drawn for every env, selected by the mask)."""
         ep = self.episode_count + mask.to(torch.int64)
         clip, frame = self.library.sample_starts(self.config.seed, self.env_ids, ep)
-        self.clip = torch.where(mask, clip, self.clip)
-        self.frame = torch.where(mask, frame, self.frame)
-        self.episode_step = torch.where(mask, torch.zeros_like(self.episode_step), self.episode_step)
         self.episode_count = ep
-        ref = self.library.frames(self.clip, self.frame)
-        q = ref.sim_q()
-        q[:, 2] += self.lift(ref)
-        self._write_state(self.state, mask, q, ref.sim_qd())
+        self.reset_envs(mask, clip, frame, lift=True)
 
     # ------------------------------------------------------------------------------ the env
     def reset(self) -> torch.Tensor:
         """Start a new episode in every env; returns the observations ``[B, obs_dim]``."""
         self._reset_mask(torch.ones(self.num_envs, dtype=torch.bool, device=self.device))
-        return self._obs(self.state)
+        return self.observation(self.state)
 
     def reset_to(self, clip: torch.Tensor, frame: torch.Tensor, lift: bool = True) -> torch.Tensor:
         """Put every env on (clip ``[B]``, frame ``[B]``) of the library; returns the observations."""
-        self.clip = clip.to(self.device, torch.int64).clone()
-        self.frame = frame.to(self.device, torch.int64).clone()
-        self.episode_step.zero_()
+        everyone = torch.ones(self.num_envs, dtype=torch.bool, device=self.device)
+        self.reset_envs(everyone, clip, frame, lift)
+        return self.observation(self.state)
+
+    def reset_envs(self, mask: torch.Tensor, clip: torch.Tensor, frame: torch.Tensor, lift: bool = True) -> None:
+        """Put envs ``mask`` ``[B]`` on (clip ``[B]``, frame ``[B]``) (read where ``mask``), their
+        episode step at 0; with ``lift``, raised clear of the ground (see :meth:`lift`)."""
+        clip = clip.to(self.device, torch.int64)
+        frame = frame.to(self.device, torch.int64)
+        self.clip = torch.where(mask, clip, self.clip)
+        self.frame = torch.where(mask, frame, self.frame)
+        self.episode_step = torch.where(mask, torch.zeros_like(self.episode_step), self.episode_step)
         ref = self.library.frames(self.clip, self.frame)
         q = ref.sim_q()
         if lift:
             q[:, 2] += self.lift(ref)
-        self._write_state(self.state, torch.ones(self.num_envs, dtype=torch.bool, device=self.device), q, ref.sim_qd())
-        return self._obs(self.state)
+        self._write_state(self.state, mask, q, ref.sim_qd())
 
     def apply_action(self, action: torch.Tensor) -> torch.Tensor:
         """Write PD targets and the root wrench of ``action`` ``[B, 75]`` into the control;
@@ -224,12 +244,11 @@ class ImitationEnv:
         self._ctrl.root_wrench.copy_(torch.cat([rot.quat_rotate(h, wrench[:, :3]), rot.quat_rotate(h, wrench[:, 3:])], -1))
         return w
 
-    def step(self, action: torch.Tensor):
-        """One 30 Hz step of every env; returns ``(obs, reward, terminated, truncated, info)``.
+    def step_no_reset(self, action: torch.Tensor):
+        """One 30 Hz step of every env without resetting those that end.
 
-        ``info``: ``final_obs`` ``[B, obs_dim]`` (before resets), ``nonfinite`` ``[B]`` bool,
-        ``joint_error`` ``[B]`` mean joint position error [m], ``clip``/``frame`` ``[B]`` the
-        reference reached, and ``log`` (scalar means for TensorBoard).
+        Returns ``(obs, reward, terminated, truncated, info)`` as :meth:`step`, with ``obs`` the
+        observation each env reached (0 where non-finite) and no ``final_obs``.
         """
         w = self.apply_action(action)
         s_in, s_out = self._states
@@ -245,31 +264,42 @@ class ImitationEnv:
                                          t.body_pos, ref.body_pos, t.body_quat, ref.body_quat, w, self.config.reward)
         joint_error = (t.body_pos - ref.body_pos).norm(dim=-1).mean(-1)
         bad = (t.nonfinite != 0) | ~torch.isfinite(reward) | ~torch.isfinite(joint_error)
-        obs = self._obs(s_out)
+        obs = self.observation(s_out)
         bad = bad | ~torch.isfinite(obs).all(-1)
-        final_obs = torch.where(bad[:, None], torch.zeros_like(obs), obs)
+        obs = torch.where(bad[:, None], torch.zeros_like(obs), obs)
         reward = torch.where(bad, torch.zeros_like(reward), reward)
         terminated = bad | (joint_error > self.config.termination_distance)
         at_end = self.frame >= self.library.clip_length[self.clip] - 1
         truncated = ~terminated & ((self.episode_step >= self.config.episode_frames) | at_end)
-        clip_reached, frame_reached = self.clip, self.frame
-        done = terminated | truncated
-        self._reset_mask(done)
-        obs = torch.where(done[:, None], self._obs(self.state), obs)
         zero = torch.zeros((), device=self.device)
+        joint_error = torch.where(bad, zero, joint_error)
         info = {
-            "final_obs": final_obs,
             "nonfinite": bad,
-            "joint_error": torch.where(bad, zero, joint_error),
-            "clip": clip_reached,
-            "frame": frame_reached,
+            "joint_error": joint_error,
+            "clip": self.clip,
+            "frame": self.frame,
             "log": {
                 "nonfinite": bad.to(torch.float32).sum(),
                 "terminated": terminated.to(torch.float32).mean(),
-                "joint_error_m": torch.where(bad, zero, joint_error).mean(),
+                "joint_error_m": joint_error.mean(),
                 **{k: torch.where(bad, zero, v).mean() for k, v in terms.items()},
             },
         }
+        return obs, reward, terminated, truncated, info
+
+    def step(self, action: torch.Tensor):
+        """One 30 Hz step of every env; returns ``(obs, reward, terminated, truncated, info)``.
+
+        Envs that ended are reset (new random episodes) and ``obs`` is their first observation.
+        ``info``: ``final_obs`` ``[B, obs_dim]`` (before resets; 0 where non-finite),
+        ``nonfinite`` ``[B]`` bool, ``joint_error`` ``[B]`` mean joint position error [m],
+        ``clip``/``frame`` ``[B]`` the reference reached, and ``log`` (scalar means).
+        """
+        obs, reward, terminated, truncated, info = self.step_no_reset(action)
+        info["final_obs"] = obs
+        done = terminated | truncated
+        self._reset_mask(done)
+        obs = torch.where(done[:, None], self.observation(self.state), obs)
         return obs, reward, terminated, truncated, info
 
     # -------------------------------------------------------------------------- checkpoints
@@ -292,6 +322,4 @@ class ImitationEnv:
 
     def config_dict(self) -> dict:
         """The env's settings as JSON-like data (saved with checkpoints)."""
-        import dataclasses
-
         return {"obs_dim": self.obs_dim, "act_dim": self.act_dim, "config": dataclasses.asdict(self.config)}

@@ -11,6 +11,9 @@ weights ``(w_p, w_v, w_j, w_q) = (0.6, 0.1, 0.2, 0.1)`` and ``k = (60, 0.2, 100,
 * ``r_j`` 3D world joint positions: sum over the 24 joints of squared distances [m^2];
 * ``r_q`` global joint rotations: sum over the 24 bodies of squared relative-rotation angles.
 
+With ``RewardConfig.joint_mean`` (ours, off by default) each error is the mean over the joints
+instead of the sum: the same scales then forgive 23-24 times more error.
+
 The residual wrench penalty (ours): ``c_w * mean(a_w^2)`` over the 6 components of the
 normalised residual root wrench ``a_w`` in [-1, 1] (force and torque over their bounds), with
 ``c_w = 0.1``: the policy may use the wrench but pays for it, so it uses the joints when it can.
@@ -51,6 +54,8 @@ class RewardConfig:
     """scale of the global rotation error [1/rad^2]"""
     wrench_penalty: float = 0.1
     """c_w: weight of the mean squared normalised residual wrench (ours)"""
+    joint_mean: bool = False
+    """average each error over the joints instead of summing (ours; the paper sums)"""
 
 
 def rotation_angle_sq(q_a: torch.Tensor, q_b: torch.Tensor) -> torch.Tensor:
@@ -85,10 +90,11 @@ def imitation_reward(local_quat: torch.Tensor, ref_local_quat: torch.Tensor,
         ``err_rot``, the ``r_*`` terms and ``wrench_penalty``, each ``[B]``.
     """
     c = config
-    err_pose = rotation_angle_sq(local_quat, ref_local_quat).sum(-1)
-    err_vel = ((joint_vel - ref_joint_vel) ** 2).sum((-1, -2))
-    err_pos = ((body_pos - ref_body_pos) ** 2).sum((-1, -2))
-    err_rot = rotation_angle_sq(body_quat, ref_body_quat).sum(-1)
+    red = (lambda x: x.mean(-1)) if c.joint_mean else (lambda x: x.sum(-1))
+    err_pose = red(rotation_angle_sq(local_quat, ref_local_quat))
+    err_vel = red(((joint_vel - ref_joint_vel) ** 2).sum(-1))
+    err_pos = red(((body_pos - ref_body_pos) ** 2).sum(-1))
+    err_rot = red(rotation_angle_sq(body_quat, ref_body_quat))
     r_p = torch.exp(-c.k_pose * err_pose)
     r_v = torch.exp(-c.k_vel * err_vel)
     r_j = torch.exp(-c.k_pos * err_pos)

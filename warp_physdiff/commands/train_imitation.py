@@ -1,0 +1,54 @@
+"""``warp-physdiff train-imitation``: PPO for the imitation policy on a corpus."""
+
+from __future__ import annotations
+
+import argparse
+
+from ..policy import Args
+
+
+def register(sub) -> None:
+    p = sub.add_parser("train-imitation", help="train the imitation policy (PPO) on a corpus",
+                       description="Train the physics-projection policy with PPO on a corpus split. "
+                                   "Checkpoints (OUT/checkpoints) resume exactly with --resume.")
+    d = Args()
+    p.add_argument("--corpus", required=True, help="corpus folder (index.json, motions/)")
+    p.add_argument("--out", required=True, help="run folder for checkpoints and TensorBoard logs")
+    p.add_argument("--device", default="cuda:0", help="Warp device: cpu, cuda:0 (default cuda:0)")
+    p.add_argument("--num-envs", type=int, default=8192, help="parallel envs (default 8192)")
+    p.add_argument("--epochs", type=int, default=d.epochs, help=f"total epochs of the run (default {d.epochs})")
+    p.add_argument("--resume", action="store_true", help="continue from the latest checkpoint in --out")
+    p.add_argument("--split", default="train", help="corpus split (default train)")
+    p.add_argument("--max-clips", type=int, default=None, help="use only the first N clips of the split")
+    p.add_argument("--num-steps", type=int, default=d.num_steps, help=f"rollout length per epoch (default {d.num_steps})")
+    p.add_argument("--minibatch-size", type=int, default=d.minibatch_size,
+                   help=f"samples per Adam step (default {d.minibatch_size})")
+    p.add_argument("--policy-lr", type=float, default=d.policy_lr, help=f"policy learning rate (default {d.policy_lr})")
+    p.add_argument("--value-lr", type=float, default=d.value_lr, help=f"value learning rate (default {d.value_lr})")
+    p.add_argument("--seed", type=int, default=d.seed, help=f"seed (default {d.seed})")
+    p.add_argument("--checkpoint-every", type=int, default=d.checkpoint_every,
+                   help=f"epochs between checkpoints (default {d.checkpoint_every})")
+    p.add_argument("--time-limit", type=float, default=0.0,
+                   help="stop with a checkpoint after this many seconds (0: no limit)")
+    p.add_argument("--reward-joint-mean", action="store_true",
+                   help="average the reward's per-joint errors instead of summing them (the paper sums)")
+    p.add_argument("--no-progress", action="store_true", help="no progress bar")
+    p.set_defaults(func=run)
+
+
+def run(a: argparse.Namespace) -> int:
+    from ..imitation.env import ImitationEnvConfig
+    from ..imitation.reward import RewardConfig
+    from ..imitation.training import train_imitation
+
+    args = Args(seed=a.seed, epochs=a.epochs, num_steps=a.num_steps, minibatch_size=a.minibatch_size,
+                policy_lr=a.policy_lr, value_lr=a.value_lr, checkpoint_every=a.checkpoint_every,
+                time_limit_s=a.time_limit, progress_bar=not a.no_progress)
+    res = train_imitation(a.corpus, a.out, device=a.device, num_envs=a.num_envs, args=args,
+                          env_config=ImitationEnvConfig(seed=a.seed, reward=RewardConfig(joint_mean=a.reward_joint_mean)), split=a.split, max_clips=a.max_clips,
+                          resume=a.resume)
+    last = res.metrics[-1] if res.metrics else {}
+    print(f"epochs done: {res.epoch}; checkpoint: {res.checkpoint}; "
+          f"mean reward {last.get('charts/mean_reward', float('nan')):.4f}; "
+          f"env steps/s {last.get('charts/env_steps_per_s', float('nan')):.0f}")
+    return 0
