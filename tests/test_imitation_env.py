@@ -14,6 +14,15 @@ from warp_physdiff.motion.motion import Motion
 from warp_physdiff.policy import Args, train
 
 
+@pytest.fixture(autouse=True, scope="module")
+def _one_torch_thread():
+    """Small tensors: one torch thread is much faster than several on a shared machine."""
+    n = torch.get_num_threads()
+    torch.set_num_threads(1)
+    yield
+    torch.set_num_threads(n)
+
+
 def _walk(T=40, speed=1.0):
     """A synthetic stride: root forward at ``speed`` m/s, hips swinging +-0.3 rad at 1 Hz, knees bending."""
     t = np.arange(T) / 30.0
@@ -114,3 +123,24 @@ def test_ppo_smoke_run_and_resume(tmp_path):
     assert 0.0 < res.metrics[-1]["charts/mean_reward"] <= 1.0
     more = train(make(), Args(**{**args.__dict__, "epochs": 3}), run_dir=tmp_path / "run", resume=True)
     assert more.epoch == 3 and len(more.metrics) == 1
+
+
+@pytest.mark.cuda
+def test_cuda_env_matches_cpu_and_trains():
+    from conftest import cuda_available
+
+    if not cuda_available():
+        pytest.skip("no CUDA device")
+    lib_cpu = MotionLibrary([_walk(), _still()])
+    lib_gpu = MotionLibrary([_walk(), _still()], device="cuda:0")
+    cpu = ImitationEnv(lib_cpu, num_envs=6, config=ImitationEnvConfig(seed=3))
+    gpu = ImitationEnv(lib_gpu, num_envs=6, config=ImitationEnvConfig(seed=3), device="cuda:0")
+    oc, og = cpu.reset(), gpu.reset()
+    torch.testing.assert_close(og.cpu(), oc, rtol=0, atol=1e-4)
+    for _ in range(3):  # the second and third steps replay the captured CUDA graphs
+        a = 0.1 * torch.randn(6, 75)
+        oc, rc, *_ = cpu.step(a)
+        og, rg, *_ = gpu.step(a.cuda())
+    torch.testing.assert_close(rg.cpu(), rc, rtol=0, atol=1e-3)
+    res = train(gpu, Args(epochs=1, num_steps=4, minibatch_size=24, hidden=(32,), progress_bar=False))
+    assert res.epoch == 1 and np.isfinite(res.metrics[0]["charts/mean_reward"])

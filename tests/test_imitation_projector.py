@@ -16,6 +16,15 @@ from warp_physdiff.motion.motion import Motion
 from warp_physdiff.policy import ActorCritic
 
 
+@pytest.fixture(autouse=True, scope="module")
+def _one_torch_thread():
+    """Small tensors: one torch thread is much faster than several on a shared machine."""
+    n = torch.get_num_threads()
+    torch.set_num_threads(1)
+    yield
+    torch.set_num_threads(n)
+
+
 def test_resample_motion():
     m = _walk(T=21)
     same = resample_motion(m, 30.0)

@@ -4,10 +4,20 @@ from __future__ import annotations
 
 import time
 
+import pytest
 import torch
 
 from ppo_point_mass import PointMassEnv
 from warp_physdiff.policy import Args, train
+
+
+@pytest.fixture(autouse=True, scope="module")
+def _one_torch_thread():
+    """Small tensors: one torch thread is much faster than several on a shared machine."""
+    n = torch.get_num_threads()
+    torch.set_num_threads(1)
+    yield
+    torch.set_num_threads(n)
 
 
 def _mean_reward(policy, env, steps=16):
@@ -25,7 +35,6 @@ def _greedy(obs):
 
 
 def test_point_mass_learns_to_reach_target():
-    torch.set_num_threads(1)
     args = Args(seed=0, epochs=60, num_steps=16, update_epochs=6, minibatch_size=256, hidden=(64, 64),
                 policy_lr=3e-3, value_lr=3e-3, progress_bar=False)
     t0 = time.perf_counter()

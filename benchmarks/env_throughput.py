@@ -1,0 +1,115 @@
+"""ImitationEnv throughput: env samples (policy steps x envs) per second, CPU and CUDA.
+
+Usage::
+
+    python benchmarks/env_throughput.py                          # CPU, and CUDA if present
+    python benchmarks/env_throughput.py --device cuda:0 --num-envs 1024 8192 --corpus DIR
+    python benchmarks/env_throughput.py --with-policy            # include the policy's forward pass
+
+Without ``--corpus`` the references are synthetic strides (the same shapes as a corpus). Each
+measurement runs ``--warmup`` steps (Warp compilation, CUDA graph capture), then times
+``--steps`` env steps with random actions (std 0.173, as in training), synchronising the device
+before reading the clock.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import time
+
+import numpy as np
+import torch
+import warp as wp
+
+from warp_physdiff.imitation.env import ACT_DIM, ImitationEnv
+from warp_physdiff.imitation.library import MotionLibrary
+from warp_physdiff.imitation.training import torch_device
+from warp_physdiff.motion import rotations as rot
+from warp_physdiff.motion.motion import Motion
+from warp_physdiff.policy import ActorCritic
+
+
+def synthetic_motions(n: int = 8, T: int = 120) -> list[Motion]:
+    out = []
+    for k in range(n):
+        t = np.arange(T) / 30.0
+        q = np.tile(rot.quat_identity((24,)), (T, 1, 1))
+        y = np.array([0.0, 1.0, 0.0])
+        swing = 0.3 * np.sin(2 * np.pi * (1 + 0.1 * k) * t)
+        q[:, 1] = rot.quat_from_axis_angle(y, -swing)
+        q[:, 2] = rot.quat_from_axis_angle(y, swing)
+        q[:, 4] = rot.quat_from_axis_angle(y, 0.3 + 0.3 * np.sin(2 * np.pi * t + 1.0))
+        q[:, 5] = rot.quat_from_axis_angle(y, 0.3 - 0.3 * np.sin(2 * np.pi * t + 1.0))
+        root = np.stack([t, np.zeros(T), np.full(T, 0.93)], -1)
+        out.append(Motion(30.0, root, q, name=f"synthetic_{k}"))
+    return out
+
+
+def measure(device: str, num_envs: int, steps: int, warmup: int, corpus: str | None, with_policy: bool) -> dict:
+    tdev = torch_device(device)
+    if corpus:
+        lib = MotionLibrary.from_corpus(corpus, "train", device=tdev)
+    else:
+        lib = MotionLibrary(synthetic_motions(), device=tdev)
+    env = ImitationEnv(lib, num_envs=num_envs, device=device)
+    policy = ActorCritic(env.obs_dim, env.act_dim).to(tdev) if with_policy else None
+    gen = torch.Generator(device=tdev).manual_seed(0)
+    obs = env.reset()
+
+    def one():
+        nonlocal obs
+        noise = 0.173 * torch.randn(num_envs, ACT_DIM, generator=gen, device=tdev)
+        action = noise + (policy.act(obs) if policy is not None else 0.0)
+        obs, *_ = env.step(action)
+
+    for _ in range(warmup):
+        one()
+    wp.synchronize_device(device)
+    if tdev.type == "cuda":
+        torch.cuda.synchronize(tdev)
+    t0 = time.perf_counter()
+    for _ in range(steps):
+        one()
+    wp.synchronize_device(device)
+    if tdev.type == "cuda":
+        torch.cuda.synchronize(tdev)
+    dt = time.perf_counter() - t0
+    return {"device": device, "num_envs": num_envs, "steps": steps, "seconds": dt,
+            "samples_per_s": num_envs * steps / dt, "ms_per_step": 1e3 * dt / steps,
+            "substeps": env.model.config.substeps, "policy": with_policy, "torch_threads": torch.get_num_threads(),
+            "references": "corpus" if corpus else "synthetic"}
+
+
+def main() -> None:
+    p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    p.add_argument("--device", nargs="*", default=None, help="Warp devices (default: cpu, and cuda:0 if present)")
+    p.add_argument("--num-envs", type=int, nargs="*", default=None,
+                   help="env counts (default: 64 on CPU; 1024 and 8192 on CUDA)")
+    p.add_argument("--steps", type=int, default=None, help="timed steps (default 20 on CPU, 200 on CUDA)")
+    p.add_argument("--warmup", type=int, default=5, help="untimed steps first")
+    p.add_argument("--corpus", default=None, help="corpus folder (train split) instead of synthetic references")
+    p.add_argument("--with-policy", action="store_true", help="include the (1024, 1024, 512) policy's forward pass")
+    p.add_argument("--threads", type=int, default=None, help="torch CPU threads (default: torch's choice)")
+    p.add_argument("--json", default=None, help="also write the results to this JSON file")
+    a = p.parse_args()
+    if a.threads:
+        torch.set_num_threads(a.threads)
+    wp.init()
+    devices = a.device or (["cpu"] + (["cuda:0"] if wp.is_cuda_available() else []))
+    results = []
+    for dev in devices:
+        cuda = dev.startswith("cuda")
+        for n in a.num_envs or ([1024, 8192] if cuda else [64]):
+            r = measure(dev, n, a.steps or (200 if cuda else 20), a.warmup, a.corpus, a.with_policy)
+            results.append(r)
+            print(f"{dev:8s} envs {n:6d}  {r['samples_per_s']:12.0f} samples/s  {r['ms_per_step']:8.2f} ms/step"
+                  f"  (substeps {r['substeps']}, torch threads {r['torch_threads']}, {r['references']} references, policy {'on' if a.with_policy else 'off'})",
+                  flush=True)
+    if a.json:
+        with open(a.json, "w") as f:
+            json.dump(results, f, indent=1)
+
+
+if __name__ == "__main__":
+    main()
