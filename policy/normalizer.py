@@ -5,6 +5,11 @@ of squared deviations. The normalisation *applied* is a snapshot of those statis
 :meth:`ObsNormalizer.sync`: PPO syncs once per epoch, after the update, so that the observations
 of one rollout and its update are normalised identically (the log-probabilities stored during the
 rollout stay valid in the update).
+
+Before the first sync the snapshot is the identity (mean 0, standard deviation 1; still
+clipped): the first epoch sees raw observations. Statistics of the first reset alone would be
+degenerate (an env reset onto its reference has zero tracking error in every env, so those
+features would get a near-zero variance and blow up afterwards).
 """
 
 from __future__ import annotations

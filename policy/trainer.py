@@ -188,9 +188,6 @@ class Trainer:
         env, st, model = self.env, self.storage, self.model
         if self.obs is None or self.args.reset_every_epoch:
             self.obs = env.reset()
-            if self.epoch == 0 and model.normalizer.count == 0:
-                model.normalizer.observe(self.obs)
-                model.normalizer.sync()
         std = model.actor.std
         done_returns = torch.zeros((), device=self.device)
         done_lengths = torch.zeros((), device=self.device)
