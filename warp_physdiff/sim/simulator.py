@@ -44,7 +44,7 @@ class _Scratch:
         self.body_inertia_ext = z((n, nb), wp.spatial_matrix)
         self.contact_depth = z((n, nb), wp.float32)
         self.tau = z((n, nv), wp.float32)
-        self.joint_inertia = z((n, nb), wp.float32)
+        self.joint_inertia = z((n, nb), wp.vec3)
         self.qdd = z((n, nv), wp.float32)
         self.art_inertia = z((n, nb), wp.spatial_matrix)
         self.art_bias = z((n, nb), wp.spatial_vector)
@@ -61,14 +61,13 @@ def _as_array(name: str, x, shape: tuple, device: str, allow_batch_shape: bool =
     if torch is not None and isinstance(x, torch.Tensor):
         if not x.dtype.is_floating_point:
             raise ValueError(f"{name}: expected a floating-point tensor, got dtype {x.dtype}")
-        want = "cpu" if device == "cpu" else device
-        if str(x.device) != want and not (want.startswith("cuda") and x.device.type == "cuda" and str(x.device) == want):
-            raise ValueError(f"{name}: expected a tensor on device {want!r} (the model's), got {x.device}")
+        if str(x.device) != device:
+            raise ValueError(f"{name}: expected a tensor on device {device!r} (the model's), got {x.device}")
         if tuple(x.shape) != tuple(shape):
             raise ValueError(f"{name}: expected shape {tuple(shape)}, got {tuple(x.shape)}")
         return x.detach().to(torch.float32).contiguous()
     a = np.asarray(x)
-    if a.dtype.kind not in "fiu" or a.dtype.kind in "iu":
+    if a.dtype.kind != "f":
         raise ValueError(f"{name}: expected a floating-point array, got dtype {a.dtype}")
     if a.shape != tuple(shape):
         raise ValueError(f"{name}: expected shape {tuple(shape)}, got {a.shape}")
@@ -101,7 +100,7 @@ class Simulator:
         n, nb, nv = model.num_envs, model.num_bodies, model.nv
         self._scratch = _Scratch(n, nb, nv, self.device)
         self._substates = [State.zeros(n, nb, self.device) for _ in range(self.config.steps_per_control - 1)]
-        self._graphs: dict[tuple[int, int, int], object] = {}
+        self._graphs: dict[tuple[int, int, int], tuple] = {}  # CUDA graph per (state_in, state_out, control)
         self._fd_cache: dict[int, tuple[_Scratch, State]] = {}
 
     # -- construction -------------------------------------------------------------------------
@@ -174,15 +173,16 @@ class Simulator:
             raise ValueError("state_out: expected a different State than state_in (double buffering)")
         if self.config.cuda_graph and wp.get_device(self.device).is_cuda:
             key = (id(state_in), id(state_out), id(control))
-            graph = self._graphs.get(key)
-            if graph is None:
+            entry = self._graphs.get(key)
+            if entry is None:
+                for module in (_kinematics, _dynamics, _contact, _pd, _integrate):
+                    wp.load_module(module, device=self.device)
                 with wp.ScopedCapture(device=self.device) as capture:
                     self._substep_loop(state_in, state_out, control)
-                graph = capture.graph
-                self._graphs[key] = (graph, state_in, state_out, control)  # keep the arrays alive
-            else:
-                graph = graph[0]
-            wp.capture_launch(graph)
+                # the graph holds the arrays' pointers: keep the objects alive with it
+                entry = (capture.graph, state_in, state_out, control)
+                self._graphs[key] = entry
+            wp.capture_launch(entry[0])
         else:
             self._substep_loop(state_in, state_out, control)
 
