@@ -139,8 +139,8 @@ class ImitationEnv:
         self.model = Model.from_spec(self.body, num_envs=int(num_envs), device=device, config=config.sim)
         self.sim = Simulator(self.model)
         self.device = torch.device(wp.device_to_torch(self.model.device))
-        if library.device != self.device:
-            raise ValueError(f"library: expected tensors on {self.device}, got {library.device}")
+        if library.data.root_pos.device != self.device:
+            raise ValueError(f"library: expected tensors on {self.device}, got {library.data.root_pos.device}")
         self.num_envs = int(num_envs)
         self.obs_dim = observation_dim(config.num_future_frames)
         self.act_dim = ACT_DIM

@@ -214,6 +214,7 @@ class MotionLibrary:
         self.data = ReferenceFrames(**{
             k: torch.as_tensor(np.concatenate(v, 0), dtype=torch.float32, device=self.device) for k, v in cols.items()
         })
+        self.device = self.data.root_pos.device  # with its index ("cuda" -> "cuda:0")
         lengths = np.array([m.num_frames for m in motions], dtype=np.int64)
         self.clip_length = torch.as_tensor(lengths, device=self.device)
         self.clip_offset = torch.as_tensor(np.concatenate([[0], np.cumsum(lengths)[:-1]]), device=self.device)

@@ -8,8 +8,9 @@ non-finite simulation) it is reset onto the reference at that frame and goes on,
 always has the input's length and fps. Motions at another fps are resampled to 30 fps for the
 simulation (linear root, slerp rotations) and back.
 
-The result's motions are the simulated ones (root and local rotations on the simulated body's
-skeleton, SMPL order); each also carries ``meta["physics_success"]`` (no failure) and
+The input's joint rotations are played on the simulated body (its rest offsets; world joint
+positions are recomputed on them). The result's motions are the simulated ones (root and local
+rotations on the simulated body's skeleton, SMPL order); each also carries ``meta["physics_success"]`` (no failure) and
 ``meta["physics_failed_frames"]`` (frames, at the input's fps, where it was reset).
 
 Without a policy (``policy=None``) the projector tracks with zero actions: PD targets on the
@@ -31,6 +32,7 @@ from ..motion.motion import Motion
 from ..policy import ActorCritic, load_actor_critic
 from .env import ACT_DIM, ImitationEnv, ImitationEnvConfig
 from .library import MotionLibrary
+from .training import torch_device
 
 __all__ = ["ProjectorConfig", "ProjectionResult", "PhysicsProjector", "resample_motion"]
 
@@ -141,7 +143,7 @@ class PhysicsProjector:
         # a 1-frame motion is simulated for one step (the library needs 2 frames)
         sim_in = [m if m.num_frames >= 2 else resample_motion(m, SIM_FPS, 2) for m in sim_in]
         n = len(sim_in)
-        lib = MotionLibrary(sim_in, device=_torch_device(self.device), offsets=self.body.offsets)
+        lib = MotionLibrary(sim_in, device=torch_device(self.device), offsets=self.body.offsets)
         env = ImitationEnv(lib, num_envs=n, config=self.env_config, body=self.body, device=self.device)
         dev = env.device
         policy = self.policy.to(dev) if self.policy is not None else None
@@ -190,9 +192,3 @@ class PhysicsProjector:
             errors.append(float(err_np[1:L, i].mean()) if L > 1 else 0.0)
         return ProjectionResult(motions_out, np.array(success, dtype=bool), failed_frames, np.array(errors))
 
-
-def _torch_device(device: str) -> torch.device:
-    import warp as wp
-
-    wp.init()
-    return torch.device(wp.device_to_torch(wp.get_device(device)))
