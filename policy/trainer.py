@@ -188,6 +188,8 @@ class Trainer:
         env, st, model = self.env, self.storage, self.model
         if self.obs is None or self.args.reset_every_epoch:
             self.obs = env.reset()
+            self.ep_return.zero_()  # episodes cut by the reset are not counted
+            self.ep_len.zero_()
         std = model.actor.std
         done_returns = torch.zeros((), device=self.device)
         done_lengths = torch.zeros((), device=self.device)
