@@ -105,6 +105,8 @@ class Args:
     """stop (with a checkpoint) once this much wall time has passed in this call; 0 = no limit"""
     max_file_bytes: int = MAX_FILE_BYTES
     """bound on each checkpoint file [bytes]"""
+    compact_checkpoints: bool = False
+    """store Adam's moments as bfloat16 (checkpoints ~35% smaller; a resume is then close, not bitwise)"""
     progress_bar: bool = True
     """show a tqdm progress bar over epochs"""
 
@@ -304,7 +306,7 @@ class Trainer:
                              "hidden": list(self.model.hidden), "action_std": self.args.action_std,
                              "obs_clip": self.args.obs_clip},
             "model": dict(self.model.state_dict()),
-            "optimizer": self.optimizer.state_dict(),
+            "optimizer": self._optimizer_state(),
             "rng": rng,
             "epoch": self.epoch,
             "global_step": self.global_step,
@@ -314,6 +316,15 @@ class Trainer:
             "ep_len": self.ep_len,
             "extra": self.extra,
         }
+
+    def _optimizer_state(self) -> dict:
+        sd = self.optimizer.state_dict()
+        if self.args.compact_checkpoints:
+            # bfloat16 keeps float32's range (Adam's second moments reach 1e-12 and below, which
+            # float16 would flush to 0); Optimizer.load_state_dict casts back to the parameters' dtype
+            sd["state"] = {k: {n: (v.to(torch.bfloat16) if n in ("exp_avg", "exp_avg_sq") else v)
+                               for n, v in st.items()} for k, st in sd["state"].items()}
+        return sd
 
     def load_state_dict(self, state: dict[str, Any]) -> None:
         """Restore a :meth:`state_dict` (tensors are moved to the trainer's device)."""

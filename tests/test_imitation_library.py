@@ -102,15 +102,36 @@ def test_counter_based_sampling_is_deterministic_and_independent_of_batching():
 def test_from_corpus_and_bad_input(tmp_path):
     (tmp_path / "motions").mkdir()
     clips = []
-    for i, split in enumerate(["train", "val", "train"]):
+    for i, split in enumerate(["train", "val", "train", "train"]):
         _motion(T=5 + i, name="").save(tmp_path / "motions" / f"c{i}.npz")
-        clips.append({"id": f"c{i}", "split": split, "num_frames": 5 + i, "motion": f"motions/c{i}.npz"})
+        clips.append({"id": f"c{i}", "split": split, "num_frames": 5 + i, "motion": f"motions/c{i}.npz",
+                      "mirrored": i == 3})
     (tmp_path / "index.json").write_text(json.dumps({"version": 1, "fps": 30, "clips": clips}))
     lib = MotionLibrary.from_corpus(tmp_path, "train")
-    assert lib.names == ["c0", "c2"] and lib.clip_length.tolist() == [5, 7]
+    assert lib.names == ["c0", "c2", "c3"] and lib.clip_length.tolist() == [5, 7, 8]
+    from warp_physdiff.imitation.library import load_corpus_motions
+
+    assert [m.name for m in load_corpus_motions(tmp_path, "train", exclude_mirrored=True)] == ["c0", "c2"]
     with pytest.raises(ValueError, match="split"):
         MotionLibrary.from_corpus(tmp_path, "dev")
     with pytest.raises(ValueError, match="at least 2 frames"):
         MotionLibrary([_motion(T=1)])
     with pytest.raises(ValueError, match="fps"):
         MotionLibrary([_motion(), Motion(60.0, np.zeros((3, 3)), rot.quat_identity((3, 24)))])
+
+
+def test_motion_pack_roundtrip(tmp_path):
+    from warp_physdiff.imitation.library import load_motion_pack, save_motion_pack
+
+    ms = [_motion(T=9, name="a"), _motion(T=4, yaw_rate=-1.0, name="b")]
+    path = save_motion_pack(ms, tmp_path / "pack.npz")
+    back = load_motion_pack(path)
+    assert [m.name for m in back] == ["a", "b"] and [m.num_frames for m in back] == [9, 4]
+    for a, b in zip(ms, back):
+        np.testing.assert_allclose(b.root_pos, a.root_pos, atol=1e-6)
+        np.testing.assert_allclose(np.abs((b.joint_quat * a.joint_quat).sum(-1)), 1.0, atol=1e-6)
+        assert np.abs(b.joint_quat - a.joint_quat).max() < 1e-3  # float16 storage
+    lib = MotionLibrary.from_corpus(path)
+    assert lib.names == ["a", "b"] and lib.clip_length.tolist() == [9, 4]
+    with pytest.raises(ValueError, match="npz"):
+        save_motion_pack(ms, tmp_path / "pack.bin")

@@ -99,3 +99,11 @@ def test_train_imitation_cli_and_projection_from_its_checkpoint(tmp_path, capsys
     assert proj.env_config.episode_frames == 32
     assert proj.project([_still(T=4)])[0].num_frames == 4
     assert main(["train-imitation", "--corpus", str(tmp_path / "nothing"), "--out", str(out), "--device", "cpu"]) == 2
+    pack = tmp_path / "train.npz"
+    assert main(["pack-motions", "--corpus", str(corpus), "--out", str(pack)]) == 0
+    assert "2 clips, 80 frames" in capsys.readouterr().out
+    out2 = tmp_path / "run2"
+    assert main(["train-imitation", "--corpus", str(pack), "--out", str(out2), "--device", "cpu", "--num-envs", "8",
+                 "--num-steps", "4", "--minibatch-size", "32", "--epochs", "1", "--compact-checkpoints",
+                 "--keep-checkpoints", "1", "--no-progress"]) == 0
+    assert len(list((out2 / "checkpoints").glob("epoch_*"))) == 1

@@ -84,6 +84,26 @@ def test_resume_continues_bitwise(tmp_path, reset_every_epoch):
     assert (run / "tb").is_dir()
 
 
+def test_compact_checkpoints_store_bfloat16_moments_and_resume_close(tmp_path):
+    args = dataclasses.replace(SMALL, hidden=(256, 256))
+    straight = train(PointMassEnv(num_envs=16, horizon=5, seed=1), args)
+    full = Trainer(PointMassEnv(num_envs=16, horizon=5, seed=1), args, run_dir=tmp_path / "full")
+    full.train_epoch()
+    full_size = sum(p.stat().st_size for p in full.save().iterdir())
+    run = tmp_path / "run"
+    train(PointMassEnv(num_envs=16, horizon=5, seed=1), dataclasses.replace(args, epochs=2, compact_checkpoints=True),
+          run_dir=run)
+    ck = latest_checkpoint(run / "checkpoints")
+    state = load_checkpoint(ck)
+    moments = [st["exp_avg_sq"] for st in state["optimizer"]["state"].values()]
+    assert all(m.dtype == torch.bfloat16 for m in moments)
+    assert sum(p.stat().st_size for p in ck.iterdir()) < 0.75 * full_size
+    resumed = train(PointMassEnv(num_envs=16, horizon=5, seed=1), dataclasses.replace(args, compact_checkpoints=True),
+                    run_dir=run, resume=True)
+    diffs = [(a - b).abs().max().item() for a, b in zip(_params(straight.model), _params(resumed.model))]
+    assert max(diffs) < 1e-3
+
+
 def test_load_rejects_other_network_shapes(tmp_path):
     t = Trainer(PointMassEnv(num_envs=16), SMALL, run_dir=tmp_path)
     path = t.save()

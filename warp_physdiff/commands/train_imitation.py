@@ -12,7 +12,8 @@ def register(sub) -> None:
                        description="Train the physics-projection policy with PPO on a corpus split. "
                                    "Checkpoints (OUT/checkpoints) resume exactly with --resume.")
     d = Args()
-    p.add_argument("--corpus", required=True, help="corpus folder (index.json, motions/)")
+    p.add_argument("--corpus", required=True,
+                   help="corpus folder (index.json, motions/) or a motion pack .npz (pack-motions)")
     p.add_argument("--out", required=True, help="run folder for checkpoints and TensorBoard logs")
     p.add_argument("--device", default="cuda:0", help="Warp device: cpu, cuda:0 (default cuda:0)")
     p.add_argument("--num-envs", type=int, default=8192, help="parallel envs (default 8192)")
@@ -28,6 +29,10 @@ def register(sub) -> None:
     p.add_argument("--seed", type=int, default=d.seed, help=f"seed (default {d.seed})")
     p.add_argument("--checkpoint-every", type=int, default=d.checkpoint_every,
                    help=f"epochs between checkpoints (default {d.checkpoint_every})")
+    p.add_argument("--keep-checkpoints", type=int, default=d.keep_checkpoints,
+                   help=f"most recent checkpoints kept (default {d.keep_checkpoints})")
+    p.add_argument("--compact-checkpoints", action="store_true",
+                   help="store Adam's moments as bfloat16 (smaller files; resume close, not bitwise)")
     p.add_argument("--time-limit", type=float, default=0.0,
                    help="stop with a checkpoint after this many seconds (0: no limit)")
     p.add_argument("--reward-joint-mean", action="store_true",
@@ -43,6 +48,7 @@ def run(a: argparse.Namespace) -> int:
 
     args = Args(seed=a.seed, epochs=a.epochs, num_steps=a.num_steps, minibatch_size=a.minibatch_size,
                 policy_lr=a.policy_lr, value_lr=a.value_lr, checkpoint_every=a.checkpoint_every,
+                keep_checkpoints=a.keep_checkpoints, compact_checkpoints=a.compact_checkpoints,
                 time_limit_s=a.time_limit, progress_bar=not a.no_progress)
     res = train_imitation(a.corpus, a.out, device=a.device, num_envs=a.num_envs, args=args,
                           env_config=ImitationEnvConfig(seed=a.seed, reward=RewardConfig(joint_mean=a.reward_joint_mean)), split=a.split, max_clips=a.max_clips,

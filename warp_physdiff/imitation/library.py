@@ -37,7 +37,8 @@ from ..body import skeleton
 from ..motion import rotations as rot
 from ..motion.motion import Motion, forward_kinematics
 
-__all__ = ["ReferenceFrames", "MotionLibrary", "hash_uniform", "load_corpus_motions"]
+__all__ = ["ReferenceFrames", "MotionLibrary", "hash_uniform", "load_corpus_motions", "save_motion_pack",
+           "load_motion_pack"]
 
 _M32 = 0xFFFFFFFF
 
@@ -147,9 +148,28 @@ def _rot_rate(q: np.ndarray, fps: float, world: bool) -> np.ndarray:
     return w if world else rot.quat_rotate_inv(q, w)
 
 
-def load_corpus_motions(corpus: str | Path, split: str = "train", max_clips: int | None = None) -> list[Motion]:
-    """The motions of one split of a corpus folder (``index.json`` + ``motions/<id>.npz``)."""
+def load_corpus_motions(corpus: str | Path, split: str = "train", max_clips: int | None = None,
+                        exclude_mirrored: bool = False) -> list[Motion]:
+    """The motions of one split of a corpus folder (``index.json`` + ``motions/<id>.npz``), or of
+    a motion pack (a ``.npz`` file from :func:`save_motion_pack`, whose split it already is)."""
     corpus = Path(corpus)
+    if corpus.suffix == ".npz" and corpus.is_file():
+        motions = load_motion_pack(corpus)
+        return motions[:max_clips] if max_clips is not None else motions
+    clips = _corpus_clips(corpus, split)
+    if exclude_mirrored:
+        clips = [c for c in clips if not c.get("mirrored", False)]
+    if max_clips is not None:
+        clips = clips[:max_clips]
+    motions = []
+    for c in clips:
+        m = Motion.load(corpus / c["motion"])
+        m.name = m.name or c["id"]
+        motions.append(m)
+    return motions
+
+
+def _corpus_clips(corpus: Path, split: str) -> list[dict]:
     index = corpus / "index.json"
     if not index.is_file():
         raise FileNotFoundError(f"corpus: no index.json in {str(corpus)!r}")
@@ -158,16 +178,54 @@ def load_corpus_motions(corpus: str | Path, split: str = "train", max_clips: int
     if split not in ("train", "val", "test", "all"):
         raise ValueError(f"split: expected 'train', 'val', 'test' or 'all', got {split!r}")
     clips = [c for c in data.get("clips", []) if split == "all" or c.get("split") == split]
-    if max_clips is not None:
-        clips = clips[:max_clips]
     if not clips:
         raise ValueError(f"corpus: no clips of split {split!r} in {str(index)!r}")
-    motions = []
-    for c in clips:
-        m = Motion.load(corpus / c["motion"])
-        m.name = m.name or c["id"]
-        motions.append(m)
-    return motions
+    return clips
+
+
+def save_motion_pack(motions: list[Motion], path: str | Path) -> Path:
+    """Write motions (one fps) to one compact ``.npz``: root positions float32, rotations float16.
+
+    Keys: ``fps`` (), ``names`` (M,), ``lengths`` (M,), ``root_pos`` (F, 3), ``joint_quat``
+    (F, 24, 4) w-x-y-z SMPL order (float16: about 5e-4 per component, renormalised on load),
+    ``offsets`` (24, 3). About half the size of the same motions' ``.npz`` files.
+    """
+    if not motions:
+        raise ValueError("motions: expected at least one Motion, got none")
+    fps = motions[0].fps
+    for i, m in enumerate(motions):
+        if m.fps != fps:
+            raise ValueError(f"motions[{i}]: expected {fps} fps like motions[0], got {m.fps}")
+    path = Path(path)
+    if path.suffix != ".npz":
+        raise ValueError(f"path: expected a file name ending in .npz, got {str(path)!r}")
+    path.parent.mkdir(parents=True, exist_ok=True)
+    tmp = path.with_name(f".tmp-{path.name}")
+    np.savez_compressed(tmp, fps=np.asarray(fps), names=np.asarray([m.name for m in motions]),
+                        lengths=np.asarray([m.num_frames for m in motions], dtype=np.int64),
+                        root_pos=np.concatenate([m.root_pos for m in motions]).astype(np.float32),
+                        joint_quat=np.concatenate([m.joint_quat for m in motions]).astype(np.float16),
+                        offsets=motions[0].offsets.astype(np.float32))
+    tmp.replace(path)
+    return path
+
+
+def load_motion_pack(path: str | Path) -> list[Motion]:
+    """The motions of a pack written by :func:`save_motion_pack`."""
+    path = Path(path)
+    if not path.is_file():
+        raise FileNotFoundError(f"path: no motion pack at {str(path)!r}")
+    with np.load(path, allow_pickle=False) as z:
+        for key in ("fps", "names", "lengths", "root_pos", "joint_quat"):
+            if key not in z:
+                raise ValueError(f"{path}: missing key {key!r}; expected a motion pack (save_motion_pack)")
+        fps, names, lengths = float(z["fps"]), [str(n) for n in z["names"]], z["lengths"]
+        root, quat = z["root_pos"].astype(np.float64), z["joint_quat"].astype(np.float64)
+        offsets = z["offsets"].astype(np.float64) if "offsets" in z else np.array(skeleton.REST_OFFSETS)
+    ends = np.cumsum(lengths)
+    if ends[-1] != root.shape[0]:
+        raise ValueError(f"{path}: lengths sum to {ends[-1]} frames but root_pos has {root.shape[0]}")
+    return [Motion(fps, root[e - n:e], quat[e - n:e], offsets, name) for e, n, name in zip(ends, lengths, names)]
 
 
 class MotionLibrary:
@@ -226,7 +284,7 @@ class MotionLibrary:
     @classmethod
     def from_corpus(cls, corpus: str | Path, split: str = "train", device: str | torch.device = "cpu",
                     offsets: np.ndarray = skeleton.REST_OFFSETS, max_clips: int | None = None) -> "MotionLibrary":
-        """The library of one split of a corpus folder (see :func:`load_corpus_motions`)."""
+        """The library of one split of a corpus folder, or of a motion pack (see :func:`load_corpus_motions`)."""
         return cls(load_corpus_motions(corpus, split, max_clips), device, offsets)
 
     @property
