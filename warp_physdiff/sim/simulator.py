@@ -25,6 +25,7 @@ from ..kernels import dynamics as _dynamics
 from ..kernels import integrate as _integrate
 from ..kernels import kinematics as _kinematics
 from ..kernels import pd as _pd
+from ..motion import rotations as rot
 from .types import Control, Model, State
 
 __all__ = ["Simulator"]
@@ -156,9 +157,10 @@ class Simulator:
         qn[:, 7:] = quats[:, 1:].reshape(k, -1)
         t = state.torch()
         idx = torch.as_tensor(ids, device=t.q.device)
-        t.q[idx] = torch.as_tensor(qn, dtype=torch.float32, device=t.q.device)
-        t.qd[idx] = torch.as_tensor(qdn, dtype=torch.float32, device=t.q.device)
-        t.nonfinite[idx] = 0
+        with torch.no_grad():  # also for arrays that require grad
+            t.q[idx] = torch.as_tensor(qn, dtype=torch.float32, device=t.q.device)
+            t.qd[idx] = torch.as_tensor(qdn, dtype=torch.float32, device=t.q.device)
+            t.nonfinite[idx] = 0
         self._kinematics(state)
 
     # -- stepping -----------------------------------------------------------------------------
@@ -250,8 +252,6 @@ class Simulator:
         count = m.body_point_count.numpy()
         pts = m.point_pos.numpy().astype(np.float64)
         rad = m.point_radius.numpy().astype(np.float64)
-        from ..motion import rotations as rot
-
         depth = np.zeros(pos.shape[0])
         for b in range(m.num_bodies):
             for p in range(start[b], start[b] + count[b]):
