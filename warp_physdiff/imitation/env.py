@@ -153,12 +153,13 @@ class ImitationEnv:
         self.frame = torch.zeros(B, dtype=torch.int64, device=dev)
         self.episode_step = torch.zeros(B, dtype=torch.int64, device=dev)
         self.episode_count = torch.zeros(B, dtype=torch.int64, device=dev)
-        # contact points (body, point in the body frame, radius) for the reset lift; the model
-        # stores each body's points contiguously, bodies in order
-        count = wp.to_torch(self.model.body_point_count).to(torch.int64)
-        self._point_body = torch.repeat_interleave(torch.arange(len(count), device=dev), count)
-        self._point_pos = wp.to_torch(self.model.point_pos)[: int(count.sum().item())].clone()
-        self._point_radius = wp.to_torch(self.model.point_radius)[: self._point_pos.shape[0]].clone()
+        # contact points (body, point in the body frame, radius) for the reset lift (set up once)
+        start = self.model.body_point_start.numpy().astype(np.int64)
+        count = self.model.body_point_count.numpy().astype(np.int64)
+        pidx = torch.as_tensor(np.concatenate([np.arange(a, a + c) for a, c in zip(start, count)]), device=dev)
+        self._point_body = torch.repeat_interleave(torch.arange(len(count), device=dev), torch.as_tensor(count, device=dev))
+        self._point_pos = wp.to_torch(self.model.point_pos)[pidx].clone()
+        self._point_radius = wp.to_torch(self.model.point_radius)[pidx].clone()
         wl = [config.wrench_force_limit] * 3 + [config.wrench_torque_limit] * 3
         self._wrench_limit = torch.tensor(wl, device=dev, dtype=torch.float32)
 
