@@ -93,6 +93,18 @@ def test_reset_state_is_the_reference_with_its_velocities(env):
     assert r.min().item() > 1.0 - 1e-4
 
 
+def test_reset_lifts_a_reference_that_goes_into_the_ground(env):
+    env.reset_to(torch.zeros(6, dtype=torch.long), torch.tensor([0, 5, 10, 15, 20, 25]), lift=False)
+    sunk = env.sim.ground_penetration(env.state)
+    assert sunk.min() > 0.001 and sunk.max() > 0.01  # the synthetic walk's feet are in the ground
+    env.reset_to(torch.zeros(6, dtype=torch.long), torch.tensor([0, 5, 10, 15, 20, 25]))
+    assert env.sim.ground_penetration(env.state).max() == 0.0
+    t = env.state.torch()
+    ref = env.library.frames(env.clip, env.frame)
+    lift = t.body_pos[:, 0, 2] - ref.body_pos[:, 0, 2]
+    np.testing.assert_allclose(lift.numpy(), sunk + env.config.init_clearance, atol=2e-4)
+
+
 def test_failures_terminate_and_nonfinite_envs_never_leak(env):
     env.reset_to(torch.zeros(6, dtype=torch.long), torch.full((6,), 4))
     t = env.state.torch()
@@ -123,6 +135,9 @@ def test_ppo_smoke_run_and_resume(tmp_path):
     assert 0.0 < res.metrics[-1]["charts/mean_reward"] <= 1.0
     more = train(make(), Args(**{**args.__dict__, "epochs": 3}), run_dir=tmp_path / "run", resume=True)
     assert more.epoch == 3 and len(more.metrics) == 1
+    straight = train(make(), Args(**{**args.__dict__, "epochs": 3}))
+    for a, b in zip(straight.model.state_dict().values(), more.model.state_dict().values()):
+        assert torch.equal(a, b)  # the resume on the Warp env is bitwise too
 
 
 @pytest.mark.cuda
