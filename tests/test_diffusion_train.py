@@ -1,0 +1,143 @@
+"""Training end to end on a synthetic corpus: overfitting one clip, checkpoints, resume, export, generation."""
+
+from __future__ import annotations
+
+import json
+
+import numpy as np
+import pytest
+import torch
+
+from diffusion_corpus import clip_features, write_corpus
+from warp_physdiff.diffusion.checkpoint import export_weights, load_denoiser, read_checkpoint, save_checkpoint
+from warp_physdiff.diffusion.data import WindowBatcher, load_corpus
+from warp_physdiff.diffusion.denoiser import DenoiserConfig
+from warp_physdiff.diffusion.pipeline import MotionGenerator
+from warp_physdiff.diffusion.train import TrainConfig, train_denoiser
+
+TINY = DenoiserConfig(max_frames=40, width=64, layers=2, heads=2, ff_width=128, dropout=0.0)
+
+
+@pytest.fixture(autouse=True)
+def one_thread():
+    n = torch.get_num_threads()
+    torch.set_num_threads(1)
+    yield
+    torch.set_num_threads(n)
+
+
+def _cfg(corpus, out, **kw):
+    base = dict(corpus=str(corpus), out=str(out), batch_size=16, lr=2e-3, warmup_steps=20, ema_decay=0.95,
+                min_frames=40, val_every=0, log_every=50, ckpt_every=10_000, progress=False, denoiser=TINY)
+    return TrainConfig(**(base | kw))
+
+
+def test_window_batcher(tmp_path):
+    root = write_corpus(tmp_path / "c", frames=(30, 120))
+    corpus = load_corpus(root, "train")
+    assert len(corpus.clip_ids) == 6 and corpus.action_names == ["walk", "jump", "dance"]
+    b = WindowBatcher(corpus, max_frames=64, min_frames=40)
+    x0, mask, cond = b.sample(64, torch.Generator().manual_seed(0))
+    assert x0.shape == (64, 64, 263) and mask.shape == (64, 64)
+    lengths = mask.sum(1)
+    assert int(lengths.min()) >= min(30, min(len(f) for f in corpus.features)) and int(lengths.max()) <= 64
+    assert torch.all(x0[~mask] == 0)
+    assert cond.text_emb.shape == (64, 384) and cond.action.shape == (64,)
+    # Every window is a contiguous, normalised piece of its clip.
+    for i in range(8):
+        L = int(lengths[i])
+        w = x0[i, :L].numpy()
+        clips = [(c - corpus.mean) / corpus.std for c, a in zip(corpus.features, corpus.actions) if a == int(cond.action[i])]
+        assert any(np.allclose(c[s:s + L], w, atol=1e-5) for c in clips for s in range(len(c) - L + 1))
+    with pytest.raises(ValueError, match="no test clip"):
+        load_corpus(root, "test")
+    with pytest.raises(ValueError, match="split"):
+        load_corpus(root, "training")
+    (root / "text_emb.npy").unlink()
+    with pytest.raises(FileNotFoundError, match="embed-captions"):
+        load_corpus(root, "train", require_text=True)
+
+
+def test_overfits_one_clip_and_generates_it(tmp_path):
+    root = write_corpus(tmp_path / "c", contents=("walk",), clips_per_content=1, frames=(40, 40))
+    res = train_denoiser(_cfg(root, tmp_path / "run", steps=300))
+    assert res.step == 300 and res.checkpoint.is_file()
+    first = json.loads((tmp_path / "run" / "config.json").read_text())
+    assert first["denoiser"]["num_actions"] == 1 and first["denoiser"]["text_dim"] == 384
+    assert res.loss < 0.05, res.loss  # normalised features: the clip's variance is ~1
+    gen = MotionGenerator.from_checkpoint(res.checkpoint)
+    clip = np.load(root / "features" / "walk_00.npy")
+    out = gen.generate([40], actions=["walk"], guidance_scale=1.0, num_inference_steps=20, method="ddim",
+                       progress=False)[0]
+    assert out.shape == (40, 263)
+    rel = np.mean((out - clip) ** 2) / np.var(clip)
+    assert rel < 0.1, rel
+    # Hook plumbing: the hook sees raw features and its answer is used at the last step.
+    seen = []
+
+    def hook(x0, i, t):
+        seen.append((i, t, float(x0[0, :40].mean())))
+        return torch.zeros_like(x0) + 7.0
+
+    out = gen.generate([40], actions=["walk"], num_inference_steps=5, x0_hook=hook, hook_steps=[4], progress=False)[0]
+    assert [s[:2] for s in seen] == [(4, 0)] and abs(seen[0][2] - clip.mean()) < 0.3
+    np.testing.assert_allclose(out, 7.0, rtol=1e-5)
+
+
+def test_resume_export_and_bad_checkpoints(tmp_path):
+    root = write_corpus(tmp_path / "c", frames=(40, 60))
+    res = train_denoiser(_cfg(root, tmp_path / "run", steps=10, val_every=5))
+    assert res.step == 10 and np.isfinite(res.val_loss)
+    before = read_checkpoint(res.checkpoint)
+    res2 = train_denoiser(_cfg(root, tmp_path / "run", steps=15))
+    assert res2.step == 15 and res2.steps_this_run == 5
+    after = read_checkpoint(res2.checkpoint)
+    assert after["step"] == 15 and not torch.equal(before["model"]["output_proj.weight"], after["model"]["output_proj.weight"])
+    # Resuming with another architecture is refused with the differing field named.
+    with pytest.raises(ValueError, match="layers"):
+        train_denoiser(_cfg(root, tmp_path / "run", steps=20, denoiser=DenoiserConfig(
+            max_frames=40, width=64, layers=3, heads=2, ff_width=128)))
+    # Exported weights: EMA only, loadable, and an expected architecture is checked.
+    exported = export_weights(res2.checkpoint, tmp_path / "denoiser.pt")
+    data = read_checkpoint(exported)
+    assert "optimizer" not in data and "ema" not in data and data["trained_steps"] == 15
+    torch.testing.assert_close(data["model"]["output_proj.weight"], after["ema"]["output_proj.weight"])
+    bundle = load_denoiser(exported)
+    assert bundle.actions == ["walk", "jump", "dance"] and bundle.model.config.layers == 2
+    with pytest.raises(ValueError, match="width"):
+        load_denoiser(exported, expected=DenoiserConfig(max_frames=40, width=128, layers=2, heads=2, ff_width=128,
+                                                        text_dim=384, num_actions=3))
+    # Files that are not denoiser checkpoints.
+    torch.save({"policy": {}}, tmp_path / "policy.pt")
+    with pytest.raises(ValueError, match="not a diffusion denoiser checkpoint"):
+        load_denoiser(tmp_path / "policy.pt")
+    (tmp_path / "junk.pt").write_bytes(b"not a checkpoint")
+    with pytest.raises(ValueError, match="not a readable"):
+        load_denoiser(tmp_path / "junk.pt")
+    bad = dict(data)
+    bad["model"] = {k: v for k, v in data["model"].items() if k != "output_proj.bias"}
+    save_checkpoint(tmp_path / "bad.pt", {k: v for k, v in bad.items() if k not in ("format", "version")})
+    with pytest.raises(ValueError, match="do not fit"):
+        load_denoiser(tmp_path / "bad.pt")
+
+
+def test_generation_input_errors(tmp_path):
+    root = write_corpus(tmp_path / "c", frames=(40, 50))
+    res = train_denoiser(_cfg(root, tmp_path / "run", steps=1))
+    gen = MotionGenerator.from_checkpoint(res.checkpoint)
+    with pytest.raises(ValueError, match="unknown action"):
+        gen.generate([20], actions=["swim"], progress=False)
+    with pytest.raises(ValueError, match=r"lengths\[0\]"):
+        gen.generate([0], actions=["walk"], progress=False)
+    with pytest.raises(ValueError, match=r"lengths\[1\]"):
+        gen.generate([20, 41], actions=["walk", "jump"], progress=False)
+    with pytest.raises(ValueError, match="empty or whitespace"):
+        gen.generate([20], texts=["   "], progress=False)
+    with pytest.raises(ValueError, match="expected 1 names"):
+        gen.generate([20], actions=["walk", "jump"], progress=False)
+    out = gen.generate([12, 20], actions=["walk", "dance"], num_inference_steps=3, progress=False)
+    assert [o.shape for o in out] == [(12, 263), (20, 263)]
+    # Two prompts of different classes are generated in one batch from one seed, reproducibly.
+    again = gen.generate([12, 20], actions=["walk", "dance"], num_inference_steps=3, progress=False)
+    np.testing.assert_array_equal(out[1], again[1])
+    assert clip_features(0, 3, 0.0).shape == (3, 263)

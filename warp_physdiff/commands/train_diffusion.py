@@ -1,0 +1,55 @@
+"""``warp-physdiff train-diffusion``: train the motion denoiser on a corpus folder."""
+
+from __future__ import annotations
+
+import argparse
+
+__all__ = ["register"]
+
+
+def register(sub) -> None:
+    p = sub.add_parser("train-diffusion", help="train the text/action motion denoiser",
+                       description="Train the MDM-style denoiser on a corpus folder's HumanML3D features "
+                                   "(run embed-captions on the corpus first for text conditioning).")
+    p.add_argument("--corpus", required=True, help="corpus folder (index.json, features/, text_emb.npy)")
+    p.add_argument("--out", default="runs/diffusion", help="run folder (ckpt.pt, tb/); resumed when present")
+    p.add_argument("--steps", type=int, default=60_000, help="total optimisation steps")
+    p.add_argument("--batch-size", type=int, default=256, help="windows per step")
+    p.add_argument("--lr", type=float, default=2e-4, help="peak learning rate")
+    p.add_argument("--warmup-steps", type=int, default=1000, help="linear warmup steps")
+    p.add_argument("--max-minutes", type=float, default=0.0, help="stop and checkpoint after this many minutes")
+    p.add_argument("--ckpt-every", type=int, default=5000, help="steps between checkpoints")
+    p.add_argument("--val-every", type=int, default=1000, help="steps between validation losses (0 = off)")
+    p.add_argument("--device", default="auto", choices=["auto", "cpu", "cuda"], help="training device")
+    p.add_argument("--no-amp", action="store_true", help="no bf16 autocast on CUDA")
+    p.add_argument("--compile", action="store_true", help="torch.compile the model")
+    p.add_argument("--no-text", action="store_true", help="train without text conditioning")
+    p.add_argument("--no-actions", action="store_true", help="train without action labels")
+    p.add_argument("--layers", type=int, default=8, help="transformer layers")
+    p.add_argument("--width", type=int, default=256, help="transformer width")
+    p.add_argument("--heads", type=int, default=4, help="attention heads")
+    p.add_argument("--ff-width", type=int, default=1024, help="feed-forward width")
+    p.add_argument("--seed", type=int, default=0, help="seed")
+    p.add_argument("--no-resume", action="store_true", help="start afresh even if OUT/ckpt.pt exists")
+    p.add_argument("--export", default="", help="after training, write the sampling-only weights file here")
+    p.set_defaults(func=run)
+
+
+def run(args: argparse.Namespace) -> int:
+    from ..diffusion.checkpoint import export_weights
+    from ..diffusion.denoiser import DenoiserConfig
+    from ..diffusion.train import TrainConfig, train_denoiser
+
+    cfg = TrainConfig(
+        corpus=args.corpus, out=args.out, steps=args.steps, batch_size=args.batch_size, lr=args.lr,
+        warmup_steps=args.warmup_steps, max_minutes=args.max_minutes, ckpt_every=args.ckpt_every,
+        val_every=args.val_every, device=args.device, amp=not args.no_amp, compile=args.compile,
+        use_text=not args.no_text, use_actions=not args.no_actions, seed=args.seed, resume=not args.no_resume,
+        denoiser=DenoiserConfig(layers=args.layers, width=args.width, heads=args.heads, ff_width=args.ff_width),
+    )
+    res = train_denoiser(cfg)
+    print(f"step {res.step} ({res.steps_this_run} this run, {res.steps_per_second:.1f} steps/s); "
+          f"train mse {res.loss:.4f}, val mse (EMA) {res.val_loss:.4f}; checkpoint {res.checkpoint}")
+    if args.export:
+        print(f"weights: {export_weights(res.checkpoint, args.export)}")
+    return 0

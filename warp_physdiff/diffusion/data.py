@@ -1,0 +1,262 @@
+"""Training data for the denoiser: a corpus folder's HumanML3D features, labels and caption embeddings.
+
+Reads the corpus folder (``index.json``, ``features/<id>.npy`` (T, 263) at 20 fps,
+``features/mean.npy``, ``features/std.npy``, ``features/meta.json``) and the caption embeddings
+written beside it by :func:`embed_captions` (``text_emb.npy`` (N, 384) float32 and
+``text_emb.json``: ``{"version": 1, "model": str, "dim": int, "captions": [str] * N,
+"clips": {clip_id: [row, ...]}}``).
+
+:class:`WindowBatcher` keeps every frame of a split on one device as a single (F, D) tensor and
+draws batches of random windows (MDM-style random crops, up to ``max_frames``) by index arithmetic,
+so training needs no data loader and no host-device copies.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import tempfile
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+import torch
+
+from .denoiser import Condition, lengths_to_mask
+
+__all__ = ["FeatureCorpus", "load_corpus", "embed_captions", "WindowBatcher", "TEXT_EMB_FILE", "TEXT_INDEX_FILE"]
+
+TEXT_EMB_FILE = "text_emb.npy"
+TEXT_INDEX_FILE = "text_emb.json"
+STD_FLOOR = 1e-4
+"""Feature standard deviations below this (constant features) are replaced by 1."""
+
+
+@dataclass
+class FeatureCorpus:
+    """One split of a corpus folder, in memory.
+
+    Attributes:
+        clip_ids: ids of the clips, in index order.
+        features: per clip (T_i, D) float32 raw (unnormalised) HumanML3D features.
+        action_names: the corpus's content names (index.json ``contents``), index = label id.
+        actions: (N,) int64 label id per clip.
+        caption_rows: per clip, rows of ``text_emb`` holding its captions (may be empty).
+        text_emb: (M, text_dim) float32 caption embeddings, or None when none were computed.
+        text_model: name of the sentence encoder that made ``text_emb`` ("" when none).
+        mean: (D,) float32 feature mean (train split).
+        std: (D,) float32 feature standard deviation (train split, floored).
+        fps: frame rate of the features (20).
+    """
+
+    clip_ids: list[str]
+    features: list[np.ndarray]
+    action_names: list[str]
+    actions: np.ndarray
+    caption_rows: list[list[int]]
+    text_emb: np.ndarray | None
+    text_model: str
+    mean: np.ndarray
+    std: np.ndarray
+    fps: float
+
+    @property
+    def num_frames(self) -> int:
+        return int(sum(len(f) for f in self.features))
+
+
+def _read_index(root: Path) -> dict:
+    path = root / "index.json"
+    if not path.is_file():
+        raise FileNotFoundError(f"corpus: {path} not found (expected a folder made by prepare-data)")
+    index = json.loads(path.read_text())
+    for key in ("contents", "clips"):
+        if key not in index:
+            raise ValueError(f"corpus: index.json lacks the {key!r} field")
+    return index
+
+
+def load_corpus(root: str | os.PathLike, split: str = "train", require_text: bool = False) -> FeatureCorpus:
+    """Load one split (``"train"``, ``"val"`` or ``"test"``) of a corpus folder with features.
+
+    Clips whose features are shorter than 2 frames are skipped. Raises ``ValueError`` when the
+    split has no clip with features, and when ``require_text`` is set and the caption embeddings
+    are missing.
+    """
+    if split not in ("train", "val", "test"):
+        raise ValueError(f"split: expected 'train', 'val' or 'test', got {split!r}")
+    root = Path(root)
+    index = _read_index(root)
+    fdir = root / "features"
+    for name in ("mean.npy", "std.npy"):
+        if not (fdir / name).is_file():
+            raise FileNotFoundError(f"corpus: {fdir / name} not found (run the HumanML3D feature stage first)")
+    mean = np.load(fdir / "mean.npy").astype(np.float32)
+    std = np.load(fdir / "std.npy").astype(np.float32)
+    if mean.ndim != 1 or mean.shape != std.shape:
+        raise ValueError(f"corpus: mean.npy and std.npy must be (D,), got {mean.shape} and {std.shape}")
+    std = np.where(std < STD_FLOOR, 1.0, std).astype(np.float32)
+    meta = json.loads((fdir / "meta.json").read_text()) if (fdir / "meta.json").is_file() else {}
+    fps = float(meta.get("fps", 20))
+
+    text_emb, text_model, text_clips = None, "", {}
+    if (root / TEXT_EMB_FILE).is_file() and (root / TEXT_INDEX_FILE).is_file():
+        text_emb = np.load(root / TEXT_EMB_FILE).astype(np.float32)
+        tindex = json.loads((root / TEXT_INDEX_FILE).read_text())
+        text_model, text_clips = str(tindex.get("model", "")), tindex.get("clips", {})
+        if text_emb.ndim != 2 or text_emb.shape[0] != len(tindex.get("captions", [])):
+            raise ValueError(f"corpus: {TEXT_EMB_FILE} has shape {text_emb.shape}, expected one row per caption "
+                             f"of {TEXT_INDEX_FILE} ({len(tindex.get('captions', []))})")
+    elif require_text:
+        raise FileNotFoundError(f"corpus: {root / TEXT_EMB_FILE} not found (run `warp-physdiff embed-captions "
+                                f"--corpus {root}` first)")
+
+    names = [str(c) for c in index["contents"]]
+    label = {n: i for i, n in enumerate(names)}
+    ids, feats, acts, rows = [], [], [], []
+    for clip in index["clips"]:
+        if clip.get("split") != split:
+            continue
+        path = fdir / f"{clip['id']}.npy"
+        if not path.is_file():
+            continue
+        f = np.load(path).astype(np.float32)
+        if f.ndim != 2 or f.shape[1] != mean.shape[0]:
+            raise ValueError(f"corpus: {path.name} has shape {f.shape}, expected (T, {mean.shape[0]})")
+        if len(f) < 2:
+            continue
+        if not np.isfinite(f).all():
+            raise ValueError(f"corpus: {path.name} holds NaN or inf")
+        if clip["content"] not in label:
+            raise ValueError(f"corpus: clip {clip['id']} has content {clip['content']!r}, not in index contents")
+        ids.append(clip["id"])
+        feats.append(f)
+        acts.append(label[clip["content"]])
+        rows.append([int(r) for r in text_clips.get(clip["id"], [])])
+    if not ids:
+        raise ValueError(f"corpus: no {split} clip with features under {fdir}")
+    return FeatureCorpus(ids, feats, names, np.asarray(acts, dtype=np.int64), rows, text_emb, text_model,
+                         mean, std, fps)
+
+
+def embed_captions(root: str | os.PathLike, encoder) -> Path:
+    """Embed every caption of the corpus once and write ``text_emb.npy`` + ``text_emb.json``.
+
+    Args:
+        root: the corpus folder (its ``index.json`` holds the captions).
+        encoder: a :class:`~warp_physdiff.diffusion.text_encoder.TextEncoder` (or anything with
+            ``encode(list[str]) -> (N, dim) float32`` and ``name``).
+
+    Returns:
+        the path of ``text_emb.npy``. Both files are written atomically.
+    """
+    root = Path(root)
+    index = _read_index(root)
+    captions: list[str] = []
+    row_of: dict[str, int] = {}
+    clips: dict[str, list[int]] = {}
+    for clip in index["clips"]:
+        rows = []
+        for cap in clip.get("captions", []) or []:
+            cap = " ".join(str(cap).split())
+            if not cap:
+                continue
+            if cap not in row_of:
+                row_of[cap] = len(captions)
+                captions.append(cap)
+            rows.append(row_of[cap])
+        clips[clip["id"]] = rows
+    if not captions:
+        raise ValueError(f"corpus: no captions in {root / 'index.json'}")
+    emb = np.asarray(encoder.encode(captions), dtype=np.float32)
+    meta = {"version": 1, "model": encoder.name, "dim": int(emb.shape[1]), "captions": captions, "clips": clips}
+    _atomic_write(root / TEXT_EMB_FILE, lambda f: np.save(f, emb))
+    _atomic_write(root / TEXT_INDEX_FILE, lambda f: f.write(json.dumps(meta, indent=1).encode()))
+    return root / TEXT_EMB_FILE
+
+
+def _atomic_write(path: Path, write) -> None:
+    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=path.name, suffix=".tmp")
+    try:
+        with os.fdopen(fd, "wb") as f:
+            write(f)
+        os.replace(tmp, path)
+    except BaseException:
+        if os.path.exists(tmp):
+            os.unlink(tmp)
+        raise
+
+
+class WindowBatcher:
+    """Random-window batches of one split, held on ``device``.
+
+    Args:
+        corpus: the split.
+        max_frames: window length cap (the model's ``max_frames``).
+        min_frames: shortest window drawn (clips shorter than this are used whole).
+        device: where the frames live and batches are made.
+        use_text: attach caption embeddings (clips without captions then have text masked off).
+        use_actions: attach action labels.
+
+    Every batch draws clips uniformly, a window length uniformly in
+    ``[min(min_frames, T_i), min(max_frames, T_i)]`` and a start uniformly; features are
+    normalised with the corpus mean and std. Each sample's text is one of its captions at random.
+    """
+
+    def __init__(self, corpus: FeatureCorpus, max_frames: int, min_frames: int = 40, device="cpu",
+                 use_text: bool = True, use_actions: bool = True) -> None:
+        if min_frames < 1 or min_frames > max_frames:
+            raise ValueError(f"min_frames: expected 1 to max_frames={max_frames}, got {min_frames}")
+        self.device = torch.device(device)
+        self.max_frames, self.min_frames = int(max_frames), int(min_frames)
+        mean, std = torch.from_numpy(corpus.mean), torch.from_numpy(corpus.std)
+        frames = torch.from_numpy(np.concatenate(corpus.features, 0))
+        self.frames = ((frames - mean) / std).to(self.device)
+        lens = np.array([len(f) for f in corpus.features], dtype=np.int64)
+        self.clip_len = torch.from_numpy(lens).to(self.device)
+        self.clip_start = torch.from_numpy(np.concatenate([[0], np.cumsum(lens)[:-1]])).to(self.device)
+        self.num_clips = len(lens)
+        self.actions = torch.from_numpy(corpus.actions).to(self.device) if use_actions else None
+        self.text_emb = None
+        if use_text:
+            if corpus.text_emb is None:
+                raise ValueError("use_text: the corpus has no caption embeddings (run embed-captions)")
+            ncap = np.array([len(r) for r in corpus.caption_rows], dtype=np.int64)
+            table = np.zeros((self.num_clips, max(1, int(ncap.max()))), dtype=np.int64)
+            for i, r in enumerate(corpus.caption_rows):
+                table[i, : len(r)] = r
+            self.text_emb = torch.from_numpy(corpus.text_emb).to(self.device)
+            self.caption_table = torch.from_numpy(table).to(self.device)
+            self.caption_count = torch.from_numpy(ncap).to(self.device)
+
+    def sample(self, batch_size: int, generator: torch.Generator | None = None):
+        """Draw a batch.
+
+        Returns:
+            ``(x0, mask, cond)``: x0 (B, max_frames, D) normalised features (zero past each
+            length), mask (B, max_frames) bool, and the full :class:`Condition` (no dropout).
+        """
+        dev = self.device
+
+        def rand(n):
+            return torch.rand(n, generator=generator, device=dev)
+
+        clip = (rand(batch_size) * self.num_clips).long().clamp_max(self.num_clips - 1)
+        T = self.clip_len[clip]
+        hi = T.clamp_max(self.max_frames)
+        lo = T.clamp_max(self.min_frames)
+        length = lo + (rand(batch_size) * (hi - lo + 1)).long().clamp_max(hi - lo)
+        start = (rand(batch_size) * (T - length + 1)).long().clamp_max(T - length)
+        ar = torch.arange(self.max_frames, device=dev)
+        mask = lengths_to_mask(length, self.max_frames)
+        idx = self.clip_start[clip, None] + start[:, None] + torch.minimum(ar[None, :], length[:, None] - 1)
+        x0 = self.frames[idx] * mask[..., None]
+        cond = Condition()
+        if self.actions is not None:
+            cond.action = self.actions[clip]
+        if self.text_emb is not None:
+            n = self.caption_count[clip]
+            pick = (rand(batch_size) * n.clamp_min(1)).long().clamp_max((n - 1).clamp_min(0))
+            cond.text_emb = self.text_emb[self.caption_table[clip, pick]]
+            cond.text_mask = n > 0
+        return x0, mask, cond

@@ -1,0 +1,280 @@
+"""Train the motion denoiser on a corpus folder's HumanML3D features.
+
+x0-prediction with the plain masked MSE on normalised features (MDM's HumanML3D objective),
+10% condition dropout for classifier-free guidance, AdamW with warmup and cosine decay, an EMA of
+the weights (the EMA is what sampling uses), bf16 autocast on CUDA, every frame of the split on the
+training device. ``OUT/ckpt.pt`` is written atomically every ``ckpt_every`` steps and at the end
+(also on a ``max_minutes`` stop or Ctrl-C); a run on the same ``OUT`` resumes from it.
+TensorBoard logs go to ``OUT/tb``.
+"""
+
+from __future__ import annotations
+
+import copy
+import json
+import math
+import time
+from dataclasses import asdict, dataclass, field
+from pathlib import Path
+
+import torch
+from tqdm.auto import tqdm
+
+from .checkpoint import check_architecture, read_checkpoint, save_checkpoint
+from .data import WindowBatcher, load_corpus
+from .denoiser import DenoiserConfig, MotionDenoiser
+from .scheduler import DiffusionScheduler, SchedulerConfig
+
+__all__ = ["TrainConfig", "TrainResult", "train_denoiser"]
+
+
+@dataclass
+class TrainConfig:
+    """Settings of :func:`train_denoiser`."""
+
+    corpus: str = ""
+    """Corpus folder with ``features/`` and caption embeddings (``text_emb.npy``)."""
+    out: str = "runs/diffusion"
+    """Run folder: ``ckpt.pt``, ``tb/`` and ``config.json``."""
+    steps: int = 60_000
+    """Total optimisation steps (a resumed run continues up to this)."""
+    batch_size: int = 256
+    """Windows per step."""
+    lr: float = 2e-4
+    """Peak learning rate (AdamW)."""
+    min_lr_ratio: float = 0.1
+    """Final learning rate of the cosine decay as a fraction of ``lr``."""
+    warmup_steps: int = 1000
+    """Linear warmup steps."""
+    weight_decay: float = 0.01
+    """AdamW weight decay (not applied to biases, norms and embeddings)."""
+    grad_clip: float = 1.0
+    """Gradient norm clip (0 = off)."""
+    ema_decay: float = 0.9995
+    """EMA decay of the sampling weights per step."""
+    cond_dropout: float = 0.1
+    """Fraction of samples trained unconditionally (classifier-free guidance)."""
+    use_text: bool = True
+    """Condition on caption embeddings."""
+    use_actions: bool = True
+    """Condition on action labels (the corpus's content names)."""
+    min_frames: int = 40
+    """Shortest random window in frames (2 s at 20 fps)."""
+    val_every: int = 1000
+    """Steps between validation losses on a fixed val batch (0 = off)."""
+    log_every: int = 100
+    """Steps between TensorBoard scalars."""
+    ckpt_every: int = 5000
+    """Steps between checkpoints."""
+    max_minutes: float = 0.0
+    """Stop (and checkpoint) after this many minutes of this run (0 = no limit)."""
+    device: str = "auto"
+    """``"auto"`` (CUDA if present), ``"cpu"`` or ``"cuda"``."""
+    amp: bool = True
+    """bf16 autocast on CUDA (ignored on CPU)."""
+    compile: bool = False
+    """``torch.compile`` the model (CUDA)."""
+    seed: int = 0
+    """Seed of weights and batches."""
+    resume: bool = True
+    """Continue from ``OUT/ckpt.pt`` when it exists."""
+    progress: bool = True
+    """Show a tqdm bar."""
+    denoiser: DenoiserConfig = field(default_factory=DenoiserConfig)
+    """Architecture (``text_dim`` and ``num_actions`` are set from the corpus)."""
+    scheduler: SchedulerConfig = field(default_factory=SchedulerConfig)
+    """Noise schedule."""
+
+    def __post_init__(self) -> None:
+        for name in ("steps", "batch_size"):
+            if getattr(self, name) < 1:
+                raise ValueError(f"{name}: expected a positive integer, got {getattr(self, name)}")
+        if not (0.0 <= self.cond_dropout < 1.0):
+            raise ValueError(f"cond_dropout: expected a number in [0, 1), got {self.cond_dropout}")
+        if not (self.use_text or self.use_actions):
+            raise ValueError("use_text, use_actions: at least one conditioning input is needed")
+        if self.device not in ("auto", "cpu", "cuda"):
+            raise ValueError(f"device: expected 'auto', 'cpu' or 'cuda', got {self.device!r}")
+        if self.max_minutes < 0:
+            raise ValueError(f"max_minutes: expected a number >= 0, got {self.max_minutes}")
+
+
+@dataclass
+class TrainResult:
+    """What a training run did.
+
+    Attributes:
+        checkpoint: path of ``ckpt.pt``.
+        step: steps done in total (including resumed ones).
+        steps_this_run: steps done by this call.
+        loss: mean training loss over the last ``log_every`` steps.
+        val_loss: last validation loss (NaN if never computed).
+        steps_per_second: optimisation steps per second in this run.
+    """
+
+    checkpoint: Path
+    step: int
+    steps_this_run: int
+    loss: float
+    val_loss: float
+    steps_per_second: float
+
+
+def _lr_at(cfg: TrainConfig, step: int) -> float:
+    if step < cfg.warmup_steps:
+        return cfg.lr * (step + 1) / cfg.warmup_steps
+    frac = min(1.0, (step - cfg.warmup_steps) / max(1, cfg.steps - cfg.warmup_steps))
+    return cfg.lr * (cfg.min_lr_ratio + (1 - cfg.min_lr_ratio) * 0.5 * (1 + math.cos(math.pi * frac)))
+
+
+def _param_groups(model: torch.nn.Module, weight_decay: float):
+    decay, no_decay = [], []
+    for name, p in model.named_parameters():
+        (decay if p.ndim >= 2 and "emb" not in name and "null" not in name else no_decay).append(p)
+    return [{"params": decay, "weight_decay": weight_decay}, {"params": no_decay, "weight_decay": 0.0}]
+
+
+def _condition_dropout(cond, batch: int, cfg: TrainConfig, generator, device):
+    """Drop the whole condition for ``cond_dropout`` of the samples; with both inputs, the kept
+    samples get text only, action only or both with probability 1/3 each."""
+    keep = torch.rand(batch, generator=generator, device=device) >= cfg.cond_dropout
+    if cond.text_emb is not None and cond.action is not None:
+        u = torch.rand(batch, generator=generator, device=device)
+        text_on = keep & ((u < 1 / 3) | (u >= 2 / 3))
+        act_on = keep & (u >= 1 / 3)
+        cond.text_mask = text_on if cond.text_mask is None else cond.text_mask & text_on
+        cond.action_mask = act_on
+        return cond
+    return cond.dropped(keep)
+
+
+def masked_mse(pred: torch.Tensor, target: torch.Tensor, mask: torch.Tensor) -> torch.Tensor:
+    """Mean squared error over valid frames: pred, target (B, T, D), mask (B, T) bool -> scalar."""
+    m = mask[..., None].to(pred.dtype)
+    return ((pred.float() - target.float()) ** 2 * m).sum() / (m.sum() * pred.shape[-1]).clamp_min(1.0)
+
+
+def train_denoiser(cfg: TrainConfig) -> TrainResult:
+    """Train (or resume) a denoiser as set by ``cfg``; returns a :class:`TrainResult`."""
+    if not cfg.corpus:
+        raise ValueError("corpus: expected the path of a corpus folder with features")
+    device = torch.device("cuda" if cfg.device == "auto" and torch.cuda.is_available() else
+                          ("cpu" if cfg.device == "auto" else cfg.device))
+    if device.type == "cuda":
+        torch.backends.cuda.matmul.allow_tf32 = True
+        torch.backends.cudnn.allow_tf32 = True
+    out = Path(cfg.out)
+    out.mkdir(parents=True, exist_ok=True)
+    ckpt_path = out / "ckpt.pt"
+
+    train = load_corpus(cfg.corpus, "train", require_text=cfg.use_text)
+    arch = copy.deepcopy(cfg.denoiser)
+    arch.feature_dim = int(train.mean.shape[0])
+    arch.text_dim = int(train.text_emb.shape[1]) if cfg.use_text else 0
+    arch.num_actions = len(train.action_names) if cfg.use_actions else 0
+    arch = DenoiserConfig.from_dict(arch.to_dict())
+    batcher = WindowBatcher(train, arch.max_frames, cfg.min_frames, device, cfg.use_text, cfg.use_actions)
+    try:
+        val = load_corpus(cfg.corpus, "val", require_text=cfg.use_text) if cfg.val_every else None
+    except ValueError:
+        val = None
+    if val is not None:
+        val.mean, val.std = train.mean, train.std
+        val_batcher = WindowBatcher(val, arch.max_frames, cfg.min_frames, device, cfg.use_text, cfg.use_actions)
+
+    torch.manual_seed(cfg.seed)
+    model = MotionDenoiser(arch).to(device)
+    ema = copy.deepcopy(model).eval().requires_grad_(False)
+    opt = torch.optim.AdamW(_param_groups(model, cfg.weight_decay), lr=cfg.lr, betas=(0.9, 0.999))
+    scheduler = DiffusionScheduler(cfg.scheduler)
+    gen = torch.Generator(device=device).manual_seed(cfg.seed)
+    step = 0
+    if cfg.resume and ckpt_path.is_file():
+        data = read_checkpoint(ckpt_path, map_location=device)
+        check_architecture(data["denoiser"], arch, str(ckpt_path))
+        if list(data.get("actions", [])) != (train.action_names if cfg.use_actions else []):
+            raise ValueError(f"checkpoint: {ckpt_path} was trained on other action labels than this corpus")
+        model.load_state_dict(data["model"])
+        ema.load_state_dict(data["ema"])
+        opt.load_state_dict(data["optimizer"])
+        step = int(data["step"])
+        gen.manual_seed(cfg.seed + step)
+    (out / "config.json").write_text(json.dumps(asdict(cfg) | {"denoiser": arch.to_dict()}, indent=1))
+
+    def payload():
+        return {"denoiser": arch.to_dict(), "scheduler": asdict(cfg.scheduler),
+                "actions": train.action_names if cfg.use_actions else [], "text_model": train.text_model if cfg.use_text else "",
+                "mean": torch.from_numpy(train.mean), "std": torch.from_numpy(train.std), "fps": train.fps,
+                "model": model.state_dict(), "ema": ema.state_dict(), "optimizer": opt.state_dict(),
+                "step": step, "train": asdict(cfg)}
+
+    fwd = torch.compile(model) if cfg.compile else model
+    use_amp = cfg.amp and device.type == "cuda"
+    from torch.utils.tensorboard import SummaryWriter
+
+    writer = SummaryWriter(str(out / "tb"))
+    if val is not None:
+        vgen = torch.Generator(device=device).manual_seed(12345)
+        vx0, vmask, vcond = val_batcher.sample(min(cfg.batch_size, 256), vgen)
+        vt = torch.linspace(0, scheduler.num_train_timesteps - 1, vx0.shape[0], device=device).long()
+        vnoise = torch.randn(vx0.shape, generator=vgen, device=device)
+
+    def val_loss() -> float:
+        with torch.no_grad(), torch.autocast(device.type, torch.bfloat16, enabled=use_amp):
+            return float(masked_mse(ema(scheduler.add_noise(vx0, vnoise, vt), vt, vcond, vmask), vx0, vmask))
+
+    print(f"denoiser: {model.num_parameters() / 1e6:.2f} M parameters, {arch.layers} layers, width {arch.width}; "
+          f"{batcher.num_clips} train clips, {train.num_frames} frames; device {device}; from step {step}")
+    start_step, t0 = step, time.time()
+    running, n_running, last_loss, last_val = 0.0, 0, float("nan"), float("nan")
+    bar = tqdm(total=cfg.steps, initial=step, desc="train", disable=not cfg.progress)
+    model.train()
+    try:
+        while step < cfg.steps:
+            if cfg.max_minutes and time.time() - t0 > 60 * cfg.max_minutes:
+                print(f"max_minutes={cfg.max_minutes} reached at step {step}")
+                break
+            lr = _lr_at(cfg, step)
+            for g in opt.param_groups:
+                g["lr"] = lr
+            x0, mask, cond = batcher.sample(cfg.batch_size, gen)
+            cond = _condition_dropout(cond, cfg.batch_size, cfg, gen, device)
+            t = scheduler.sample_timesteps(cfg.batch_size, device, gen)
+            noise = torch.randn(x0.shape, generator=gen, device=device)
+            with torch.autocast(device.type, torch.bfloat16, enabled=use_amp):
+                pred = fwd(scheduler.add_noise(x0, noise, t), t, cond, mask)
+                loss = masked_mse(pred, x0, mask)
+            opt.zero_grad(set_to_none=True)
+            loss.backward()
+            if cfg.grad_clip:
+                torch.nn.utils.clip_grad_norm_(model.parameters(), cfg.grad_clip)
+            opt.step()
+            with torch.no_grad():
+                d = min(cfg.ema_decay, (1 + step) / (10 + step))
+                for pe, pm in zip(ema.parameters(), model.parameters()):
+                    pe.lerp_(pm, 1 - d)
+            step += 1
+            running += loss.detach()
+            n_running += 1
+            bar.update(1)
+            if step % cfg.log_every == 0 or step == cfg.steps:
+                last_loss = float(running) / n_running
+                running, n_running = 0.0, 0
+                writer.add_scalar("losses/train_mse", last_loss, step)
+                writer.add_scalar("charts/lr", lr, step)
+                writer.add_scalar("charts/steps_per_second", (step - start_step) / (time.time() - t0), step)
+                bar.set_postfix(loss=f"{last_loss:.4f}")
+            if val is not None and cfg.val_every and (step % cfg.val_every == 0 or step == cfg.steps):
+                last_val = val_loss()
+                writer.add_scalar("losses/val_mse_ema", last_val, step)
+            if step % cfg.ckpt_every == 0:
+                save_checkpoint(ckpt_path, payload())
+    finally:
+        bar.close()
+        save_checkpoint(ckpt_path, payload())
+        writer.flush()
+        writer.close()
+    if n_running:
+        last_loss = float(running) / n_running
+    elapsed = max(time.time() - t0, 1e-9)
+    return TrainResult(ckpt_path, step, step - start_step, last_loss, last_val, (step - start_step) / elapsed)
