@@ -141,3 +141,17 @@ def test_generation_input_errors(tmp_path):
     again = gen.generate([12, 20], actions=["walk", "dance"], num_inference_steps=3, progress=False)
     np.testing.assert_array_equal(out[1], again[1])
     assert clip_features(0, 3, 0.0).shape == (3, 263)
+
+
+def test_train_command(tmp_path, capsys):
+    from warp_physdiff.cli import main
+
+    root = write_corpus(tmp_path / "c", frames=(40, 50))
+    args = ["train-diffusion", "--corpus", str(root), "--out", str(tmp_path / "run"), "--steps", "3",
+            "--batch-size", "4", "--layers", "1", "--width", "32", "--heads", "2", "--ff-width", "64",
+            "--val-every", "0", "--export", str(tmp_path / "w.pt")]
+    assert main(args) == 0
+    assert "step 3 (3 this run" in capsys.readouterr().out
+    assert load_denoiser(tmp_path / "w.pt").model.config.width == 32
+    assert main(["train-diffusion", "--corpus", str(tmp_path / "nowhere"), "--out", str(tmp_path / "r2")]) == 2
+    assert "index.json" in capsys.readouterr().err

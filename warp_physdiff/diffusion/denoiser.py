@@ -183,7 +183,8 @@ class MotionDenoiser(nn.Module):
             a = cond.action.long()
             if a.shape != (batch,):
                 raise ValueError(f"action: expected shape ({batch},), got {tuple(a.shape)}")
-            if a.numel() and (int(a.min()) < 0 or int(a.max()) >= c.num_actions):
+            # Range checked on CPU tensors only: on an accelerator it would stall every step.
+            if a.device.type == "cpu" and a.numel() and (int(a.min()) < 0 or int(a.max()) >= c.num_actions):
                 raise ValueError(f"action: expected indices in [0, {c.num_actions}), got [{int(a.min())}, {int(a.max())}]")
             m = cond.action_mask if cond.action_mask is not None else torch.ones(batch, dtype=torch.bool, device=device)
             total = total + self.action_emb(a) * m[:, None].to(total.dtype)

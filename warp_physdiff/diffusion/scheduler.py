@@ -99,6 +99,7 @@ class DiffusionScheduler:
         self.betas = 1.0 - self.alphas_cumprod / prev
         self._sqrt_ab = torch.from_numpy(np.sqrt(self.alphas_cumprod))
         self._sqrt_1mab = torch.from_numpy(np.sqrt(1.0 - self.alphas_cumprod))
+        self._device_tables: dict[str, tuple[torch.Tensor, torch.Tensor]] = {}
         self.set_timesteps(c.num_inference_steps)
 
     @property
@@ -112,15 +113,23 @@ class DiffusionScheduler:
         Args:
             original_samples: (B, ...) x0.
             noise: same shape, standard normal.
-            timesteps: (B,) int64 training-chain indices.
+            timesteps: (B,) int64 training-chain indices (range checked for CPU tensors).
         """
         if noise.shape != original_samples.shape:
             raise ValueError(f"noise: expected shape {tuple(original_samples.shape)}, got {tuple(noise.shape)}")
-        t = self._check_train_t(timesteps, original_samples.shape[0])
+        t = self._check_train_t(timesteps, original_samples.shape[0]).to(original_samples.device)
         shape = (-1,) + (1,) * (original_samples.ndim - 1)
-        a = self._sqrt_ab.to(original_samples.device)[t].to(original_samples.dtype).view(shape)
-        b = self._sqrt_1mab.to(original_samples.device)[t].to(original_samples.dtype).view(shape)
+        sqrt_ab, sqrt_1mab = self._tables(original_samples.device)
+        a = sqrt_ab[t].to(original_samples.dtype).view(shape)
+        b = sqrt_1mab[t].to(original_samples.dtype).view(shape)
         return a * original_samples + b * noise
+
+    def _tables(self, device) -> tuple[torch.Tensor, torch.Tensor]:
+        """``sqrt(alpha_bar)`` and ``sqrt(1 - alpha_bar)`` on ``device`` (copied once per device)."""
+        key = str(torch.device(device))
+        if key not in self._device_tables:
+            self._device_tables[key] = (self._sqrt_ab.to(device), self._sqrt_1mab.to(device))
+        return self._device_tables[key]
 
     def sample_timesteps(self, batch_size: int, device, generator: torch.Generator | None = None) -> torch.Tensor:
         """(batch_size,) int64 timesteps drawn uniformly from the training chain."""
@@ -132,7 +141,8 @@ class DiffusionScheduler:
             t = t.expand(batch)
         if t.shape != (batch,):
             raise ValueError(f"timesteps: expected shape ({batch},), got {tuple(t.shape)}")
-        if t.numel() and (int(t.min()) < 0 or int(t.max()) >= self.num_train_timesteps):
+        # The range is checked on CPU tensors only: on an accelerator it would stall every step.
+        if t.device.type == "cpu" and t.numel() and (int(t.min()) < 0 or int(t.max()) >= self.num_train_timesteps):
             raise ValueError(f"timesteps: expected integers in [0, {self.num_train_timesteps}), got "
                              f"[{int(t.min())}, {int(t.max())}]")
         return t

@@ -229,6 +229,7 @@ def train_denoiser(cfg: TrainConfig) -> TrainResult:
     running, n_running, last_loss, last_val = 0.0, 0, float("nan"), float("nan")
     bar = tqdm(total=cfg.steps, initial=step, desc="train", disable=not cfg.progress)
     model.train()
+    ema_params, model_params = list(ema.parameters()), list(model.parameters())
     try:
         while step < cfg.steps:
             if cfg.max_minutes and time.time() - t0 > 60 * cfg.max_minutes:
@@ -251,8 +252,7 @@ def train_denoiser(cfg: TrainConfig) -> TrainResult:
             opt.step()
             with torch.no_grad():
                 d = min(cfg.ema_decay, (1 + step) / (10 + step))
-                for pe, pm in zip(ema.parameters(), model.parameters()):
-                    pe.lerp_(pm, 1 - d)
+                torch._foreach_lerp_(ema_params, model_params, 1 - d)
             step += 1
             running += loss.detach()
             n_running += 1
