@@ -155,3 +155,32 @@ def test_train_command(tmp_path, capsys):
     assert load_denoiser(tmp_path / "w.pt").model.config.width == 32
     assert main(["train-diffusion", "--corpus", str(tmp_path / "nowhere"), "--out", str(tmp_path / "r2")]) == 2
     assert "index.json" in capsys.readouterr().err
+
+
+@pytest.mark.parametrize("quantize", ["uint8", "float16"])
+def test_pack_round_trip(tmp_path, quantize, capsys):
+    from warp_physdiff.cli import main
+
+    root = write_corpus(tmp_path / "c", frames=(40, 60))
+    out = tmp_path / "pack.npz"
+    assert main(["pack-diffusion-data", "--corpus", str(root), "--out", str(out), "--quantize", quantize]) == 0
+    assert "packing error" in capsys.readouterr().out
+    for split in ("train", "val"):
+        a, b = load_corpus(root, split), load_corpus(out, split)
+        assert a.clip_ids == b.clip_ids and a.action_names == b.action_names
+        np.testing.assert_array_equal(a.actions, b.actions)
+        assert a.caption_rows == b.caption_rows and b.text_model == "synthetic"
+        np.testing.assert_array_equal(a.text_emb, b.text_emb)
+        np.testing.assert_array_equal(a.std, b.std)
+        for x, y in zip(a.features, b.features):
+            assert x.shape == y.shape
+            tol = (x.max(0) - x.min(0)) / 255 * 0.5 + 1e-6 if quantize == "uint8" else np.abs(x) * 1e-3 + 1e-4
+            assert np.all(np.abs(x - y) <= tol)
+            if quantize == "uint8":  # per clip, each dimension's min and max come back exactly
+                np.testing.assert_allclose(y.min(0), x.min(0), rtol=1e-6, atol=1e-6)
+                np.testing.assert_allclose(y.max(0), x.max(0), rtol=1e-6, atol=1e-5)
+    with pytest.raises(ValueError, match="no test clip"):
+        load_corpus(out, "test")
+    # Training reads a pack like a corpus folder.
+    res = train_denoiser(_cfg(out, tmp_path / "run", steps=2))
+    assert res.step == 2

@@ -9,6 +9,11 @@ written beside it by :func:`embed_captions` (``text_emb.npy`` (N, 384) float32 a
 :class:`WindowBatcher` keeps every frame of a split on one device as a single (F, D) tensor and
 draws batches of random windows (MDM-style random crops, up to ``max_frames``) by index arithmetic,
 so training needs no data loader and no host-device copies.
+
+:func:`pack_corpus` writes everything training reads into one ``.npz`` (features of the train and
+val splits, labels, caption embeddings, normalisation), optionally quantised to 8 bits per value,
+so that a corpus travels to a training machine in a few tens of MB; :func:`load_corpus` reads a
+pack wherever it reads a corpus folder.
 """
 
 from __future__ import annotations
@@ -24,7 +29,8 @@ import torch
 
 from .denoiser import Condition, lengths_to_mask
 
-__all__ = ["FeatureCorpus", "load_corpus", "embed_captions", "WindowBatcher", "TEXT_EMB_FILE", "TEXT_INDEX_FILE"]
+__all__ = ["FeatureCorpus", "load_corpus", "embed_captions", "pack_corpus", "WindowBatcher", "TEXT_EMB_FILE",
+           "TEXT_INDEX_FILE"]
 
 TEXT_EMB_FILE = "text_emb.npy"
 TEXT_INDEX_FILE = "text_emb.json"
@@ -77,7 +83,8 @@ def _read_index(root: Path) -> dict:
 
 
 def load_corpus(root: str | os.PathLike, split: str = "train", require_text: bool = False) -> FeatureCorpus:
-    """Load one split (``"train"``, ``"val"`` or ``"test"``) of a corpus folder with features.
+    """Load one split (``"train"``, ``"val"`` or ``"test"``) of a corpus folder with features, or of
+    a ``.npz`` pack made by :func:`pack_corpus`.
 
     Clips whose features are shorter than 2 frames are skipped. Raises ``ValueError`` when the
     split has no clip with features, and when ``require_text`` is set and the caption embeddings
@@ -86,6 +93,8 @@ def load_corpus(root: str | os.PathLike, split: str = "train", require_text: boo
     if split not in ("train", "val", "test"):
         raise ValueError(f"split: expected 'train', 'val' or 'test', got {split!r}")
     root = Path(root)
+    if root.suffix == ".npz":
+        return _load_pack(root, split, require_text)
     index = _read_index(root)
     fdir = root / "features"
     for name in ("mean.npy", "std.npy"):
@@ -185,6 +194,82 @@ def _atomic_write(path: Path, write) -> None:
         if os.path.exists(tmp):
             os.unlink(tmp)
         raise
+
+
+PACK_VERSION = 1
+
+
+def pack_corpus(root: str | os.PathLike, out: str | os.PathLike, splits=("train", "val"),
+                quantize: str = "uint8") -> Path:
+    """Write the splits' features, labels, caption embeddings and normalisation to one ``.npz``.
+
+    Args:
+        root: corpus folder with features and caption embeddings.
+        out: the ``.npz`` to write (atomically).
+        splits: splits to include.
+        quantize: ``"uint8"``: each clip's each feature dimension affinely mapped to 0..255 between its
+            min and max over the clip (error at most half a step, step = range / 255; the min and max
+            themselves, and so binary contact features, are exact); ``"float16"``; or ``"float32"``.
+
+    Returns:
+        the path written. Keys: ``version``, ``fps``, ``dim``, ``action_names``, ``text_model``,
+        ``mean``, ``std``, ``text_emb``, and per split ``{split}_ids``, ``{split}_actions``,
+        ``{split}_lengths``, ``{split}_caption_rows`` (N, C) with -1 padding, ``{split}_frames``
+        (F, D) plus, for uint8, ``{split}_lo`` and ``{split}_step`` (N, D) float32.
+    """
+    if quantize not in ("uint8", "float16", "float32"):
+        raise ValueError(f"quantize: expected 'uint8', 'float16' or 'float32', got {quantize!r}")
+    arrays: dict[str, np.ndarray] = {}
+    first = None
+    for split in splits:
+        c = load_corpus(root, split, require_text=True)
+        first = first or c
+        lens = np.array([len(f) for f in c.features], dtype=np.int64)
+        width = max(1, max(len(r) for r in c.caption_rows))
+        rows = np.full((len(lens), width), -1, dtype=np.int64)
+        for i, r in enumerate(c.caption_rows):
+            rows[i, : len(r)] = r
+        arrays |= {f"{split}_ids": np.array(c.clip_ids), f"{split}_actions": c.actions,
+                   f"{split}_lengths": lens, f"{split}_caption_rows": rows}
+        if quantize == "uint8":
+            lo = np.stack([f.min(0) for f in c.features]).astype(np.float32)
+            step = ((np.stack([f.max(0) for f in c.features]) - lo) / 255.0).astype(np.float32)
+            safe = np.where(step > 0, step, 1.0)
+            codes = [np.rint((f - lo[i]) / safe[i]).clip(0, 255).astype(np.uint8) for i, f in enumerate(c.features)]
+            arrays |= {f"{split}_frames": np.concatenate(codes), f"{split}_lo": lo, f"{split}_step": step}
+        else:
+            arrays[f"{split}_frames"] = np.concatenate(c.features).astype(quantize)
+    arrays |= {"version": np.array(PACK_VERSION), "fps": np.array(first.fps), "dim": np.array(first.mean.shape[0]),
+               "action_names": np.array(first.action_names), "text_model": np.array(first.text_model),
+               "mean": first.mean, "std": first.std, "text_emb": first.text_emb,
+               "splits": np.array(list(splits)), "quantize": np.array(quantize)}
+    out = Path(out)
+    out.parent.mkdir(parents=True, exist_ok=True)
+    _atomic_write(out, lambda f: np.savez_compressed(f, **arrays))
+    return out
+
+
+def _load_pack(path: Path, split: str, require_text: bool) -> FeatureCorpus:
+    if not path.is_file():
+        raise FileNotFoundError(f"corpus: pack {path} not found")
+    with np.load(path, allow_pickle=False) as z:
+        if "version" not in z or int(z["version"]) != PACK_VERSION:
+            raise ValueError(f"corpus: {path} is not a version-{PACK_VERSION} feature pack (made by pack_corpus)")
+        if split not in [str(s) for s in z["splits"]]:
+            raise ValueError(f"corpus: no {split} clip in pack {path} (it holds {[str(s) for s in z['splits']]})")
+        lens = z[f"{split}_lengths"]
+        ends = np.cumsum(lens)
+        frames = z[f"{split}_frames"]
+        feats = [frames[e - n: e] for e, n in zip(ends, lens)]
+        if str(z["quantize"]) == "uint8":
+            lo, step = z[f"{split}_lo"], z[f"{split}_step"]
+            feats = [(f.astype(np.float32) * step[i] + lo[i]) for i, f in enumerate(feats)]
+        feats = [np.ascontiguousarray(f, dtype=np.float32) for f in feats]
+        rows = [[int(r) for r in row if r >= 0] for row in z[f"{split}_caption_rows"]]
+        return FeatureCorpus([str(i) for i in z[f"{split}_ids"]], feats, [str(a) for a in z["action_names"]],
+                             z[f"{split}_actions"].astype(np.int64), rows, z["text_emb"].astype(np.float32),
+                             str(z["text_model"]), z["mean"].astype(np.float32), z["std"].astype(np.float32),
+                             float(z["fps"]))
 
 
 class WindowBatcher:
