@@ -86,7 +86,7 @@ def test_overfits_one_clip_and_generates_it(tmp_path):
 
 def test_resume_export_and_bad_checkpoints(tmp_path):
     root = write_corpus(tmp_path / "c", frames=(40, 60))
-    res = train_denoiser(_cfg(root, tmp_path / "run", steps=10, val_every=5))
+    res = train_denoiser(_cfg(root, tmp_path / "run", steps=10, val_every=5, log_every=5))
     assert res.step == 10 and np.isfinite(res.val_loss)
     before = read_checkpoint(res.checkpoint)
     res2 = train_denoiser(_cfg(root, tmp_path / "run", steps=15))
@@ -101,7 +101,12 @@ def test_resume_export_and_bad_checkpoints(tmp_path):
     exported = export_weights(res2.checkpoint, tmp_path / "denoiser.pt")
     data = read_checkpoint(exported)
     assert "optimizer" not in data and "ema" not in data and data["trained_steps"] == 15
-    torch.testing.assert_close(data["model"]["output_proj.weight"], after["ema"]["output_proj.weight"])
+    assert data["model"]["output_proj.weight"].dtype == torch.float16
+    torch.testing.assert_close(data["model"]["output_proj.weight"], after["ema"]["output_proj.weight"].half())
+    full = read_checkpoint(export_weights(res2.checkpoint, tmp_path / "denoiser32.pt", dtype="float32"))
+    torch.testing.assert_close(full["model"]["output_proj.weight"], after["ema"]["output_proj.weight"])
+    logged = [json.loads(line) for line in (tmp_path / "run" / "log.jsonl").read_text().splitlines()]
+    assert {"losses/val_mse_ema", "losses/train_mse"} <= {r["tag"] for r in logged}
     bundle = load_denoiser(exported)
     assert bundle.actions == ["walk", "jump", "dance"] and bundle.model.config.layers == 2
     with pytest.raises(ValueError, match="width"):

@@ -32,6 +32,7 @@ def register(sub) -> None:
     p.add_argument("--seed", type=int, default=0, help="seed")
     p.add_argument("--no-resume", action="store_true", help="start afresh even if OUT/ckpt.pt exists")
     p.add_argument("--export", default="", help="after training, write the sampling-only weights file here")
+    p.add_argument("--export-dtype", default="float16", choices=["float16", "float32"], help="weights' storage")
     p.set_defaults(func=run)
 
 
@@ -51,5 +52,15 @@ def run(args: argparse.Namespace) -> int:
     print(f"step {res.step} ({res.steps_this_run} this run, {res.steps_per_second:.1f} steps/s); "
           f"train mse {res.loss:.4f}, val mse (EMA) {res.val_loss:.4f}; checkpoint {res.checkpoint}")
     if args.export:
-        print(f"weights: {export_weights(res.checkpoint, args.export)}")
+        path = export_weights(res.checkpoint, args.export, args.export_dtype)
+        print(f"weights: {path} ({path.stat().st_size / 2 ** 20:.1f} MiB)")
     return 0
+
+
+if __name__ == "__main__":  # ``python -m warp_physdiff.commands.train_diffusion ...``: no other subcommand imported
+    import sys
+
+    top = argparse.ArgumentParser(prog="warp-physdiff")
+    register(top.add_subparsers(dest="command"))
+    ns = top.parse_args(["train-diffusion", *sys.argv[1:]])
+    sys.exit(ns.func(ns))

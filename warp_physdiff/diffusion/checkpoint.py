@@ -63,6 +63,14 @@ class DenoiserBundle:
     fps: float
 
 
+
+def _chmod_default(path) -> None:
+    """Give a temp file (created 0600) the permissions of an ordinary new file (0666 less the umask)."""
+    mask = os.umask(0)
+    os.umask(mask)
+    os.chmod(path, 0o666 & ~mask)
+
+
 def save_checkpoint(path: str | os.PathLike, payload: dict) -> Path:
     """Write ``payload`` (with ``format``/``version`` added) atomically: temp file, then rename."""
     path = Path(path)
@@ -72,6 +80,7 @@ def save_checkpoint(path: str | os.PathLike, payload: dict) -> Path:
     os.close(fd)
     try:
         torch.save(data, tmp)
+        _chmod_default(tmp)
         os.replace(tmp, path)
     except BaseException:
         if os.path.exists(tmp):
@@ -119,7 +128,7 @@ def build_model(data: dict, key: str, where: str) -> MotionDenoiser:
     if missing or extra or wrong:
         raise ValueError(f"checkpoint: {where} weights do not fit the stored architecture "
                          f"(missing {missing[:3]}, unexpected {extra[:3]}, wrong shape {wrong[:3]})")
-    model.load_state_dict(state)
+    model.load_state_dict({k: v.float() if v.is_floating_point() else v for k, v in state.items()})
     return model
 
 
@@ -147,11 +156,20 @@ def load_denoiser(path: str | os.PathLike, device="cpu", expected: DenoiserConfi
     )
 
 
-def export_weights(checkpoint: str | os.PathLike, out: str | os.PathLike) -> Path:
-    """Write the sampling-only file (EMA weights in float32, configs, normalisation, labels)."""
+def export_weights(checkpoint: str | os.PathLike, out: str | os.PathLike, dtype: str = "float16") -> Path:
+    """Write the sampling-only file: EMA weights, configs, normalisation, labels.
+
+    Args:
+        checkpoint: a training checkpoint (or an exported file).
+        out: the file to write.
+        dtype: storage of the weights, ``"float16"`` (half the size; loading casts back to float32)
+            or ``"float32"``.
+    """
+    if dtype not in ("float16", "float32"):
+        raise ValueError(f"dtype: expected 'float16' or 'float32', got {dtype!r}")
     data = read_checkpoint(checkpoint)
     weights = data["ema"] if "ema" in data else data["model"]
     payload = {k: data[k] for k in ("denoiser", "scheduler", "actions", "text_model", "mean", "std", "fps")}
-    payload["model"] = {k: v.detach().float().cpu().contiguous() for k, v in weights.items()}
+    payload["model"] = {k: v.detach().to(getattr(torch, dtype)).cpu().contiguous() for k, v in weights.items()}
     payload["trained_steps"] = int(data.get("step", 0))
     return save_checkpoint(out, payload)

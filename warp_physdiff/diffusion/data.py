@@ -184,11 +184,20 @@ def embed_captions(root: str | os.PathLike, encoder) -> Path:
     return root / TEXT_EMB_FILE
 
 
+
+def _chmod_default(path) -> None:
+    """Give a temp file (created 0600) the permissions of an ordinary new file (0666 less the umask)."""
+    mask = os.umask(0)
+    os.umask(mask)
+    os.chmod(path, 0o666 & ~mask)
+
+
 def _atomic_write(path: Path, write) -> None:
     fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=path.name, suffix=".tmp")
     try:
         with os.fdopen(fd, "wb") as f:
             write(f)
+        _chmod_default(tmp)
         os.replace(tmp, path)
     except BaseException:
         if os.path.exists(tmp):

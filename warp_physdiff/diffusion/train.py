@@ -5,7 +5,7 @@ x0-prediction with the plain masked MSE on normalised features (MDM's HumanML3D 
 the weights (the EMA is what sampling uses), bf16 autocast on CUDA, every frame of the split on the
 training device. ``OUT/ckpt.pt`` is written atomically every ``ckpt_every`` steps and at the end
 (also on a ``max_minutes`` stop or Ctrl-C); a run on the same ``OUT`` resumes from it.
-TensorBoard logs go to ``OUT/tb``.
+TensorBoard logs go to ``OUT/tb`` and the same scalars to ``OUT/log.jsonl``.
 """
 
 from __future__ import annotations
@@ -120,6 +120,35 @@ class TrainResult:
     steps_per_second: float
 
 
+class _ScalarLog:
+    """Scalars to TensorBoard (``OUT/tb``, when tensorboard is installed) and to ``OUT/log.jsonl``."""
+
+    def __init__(self, out: Path) -> None:
+        try:
+            from torch.utils.tensorboard import SummaryWriter
+
+            self._tb = SummaryWriter(str(out / "tb"))
+        except ImportError:
+            print("tensorboard is not installed: scalars go to log.jsonl only")
+            self._tb = None
+        self._file = open(out / "log.jsonl", "a")
+
+    def add_scalar(self, tag: str, value: float, step: int) -> None:
+        if self._tb is not None:
+            self._tb.add_scalar(tag, value, step)
+        self._file.write(json.dumps({"step": step, "tag": tag, "value": float(value), "time": time.time()}) + "\n")
+
+    def flush(self) -> None:
+        if self._tb is not None:
+            self._tb.flush()
+        self._file.flush()
+
+    def close(self) -> None:
+        if self._tb is not None:
+            self._tb.close()
+        self._file.close()
+
+
 def _lr_at(cfg: TrainConfig, step: int) -> float:
     if step < cfg.warmup_steps:
         return cfg.lr * (step + 1) / cfg.warmup_steps
@@ -210,9 +239,7 @@ def train_denoiser(cfg: TrainConfig) -> TrainResult:
 
     fwd = torch.compile(model) if cfg.compile else model
     use_amp = cfg.amp and device.type == "cuda"
-    from torch.utils.tensorboard import SummaryWriter
-
-    writer = SummaryWriter(str(out / "tb"))
+    writer = _ScalarLog(out)
     if val is not None:
         vgen = torch.Generator(device=device).manual_seed(12345)
         vx0, vmask, vcond = val_batcher.sample(min(cfg.batch_size, 256), vgen)
