@@ -17,6 +17,8 @@ def register(sub) -> None:
     p.add_argument("--batch-size", type=int, default=256, help="windows per step")
     p.add_argument("--lr", type=float, default=2e-4, help="peak learning rate")
     p.add_argument("--warmup-steps", type=int, default=1000, help="linear warmup steps")
+    p.add_argument("--ema-decay", type=float, default=0.9995, help="EMA decay of the sampling weights per step")
+    p.add_argument("--threads", type=int, default=0, help="torch threads on CPU (0 = torch's default)")
     p.add_argument("--max-minutes", type=float, default=0.0, help="stop and checkpoint after this many minutes")
     p.add_argument("--ckpt-every", type=int, default=5000, help="steps between checkpoints")
     p.add_argument("--val-every", type=int, default=1000, help="steps between validation losses (0 = off)")
@@ -43,7 +45,7 @@ def run(args: argparse.Namespace) -> int:
 
     cfg = TrainConfig(
         corpus=args.corpus, out=args.out, steps=args.steps, batch_size=args.batch_size, lr=args.lr,
-        warmup_steps=args.warmup_steps, max_minutes=args.max_minutes, ckpt_every=args.ckpt_every,
+        warmup_steps=args.warmup_steps, ema_decay=args.ema_decay, cpu_threads=args.threads, max_minutes=args.max_minutes, ckpt_every=args.ckpt_every,
         val_every=args.val_every, device=args.device, amp=not args.no_amp, compile=args.compile,
         use_text=not args.no_text, use_actions=not args.no_actions, seed=args.seed, resume=not args.no_resume,
         denoiser=DenoiserConfig(layers=args.layers, width=args.width, heads=args.heads, ff_width=args.ff_width),

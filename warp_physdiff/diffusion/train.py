@@ -74,6 +74,8 @@ class TrainConfig:
     """bf16 autocast on CUDA (ignored on CPU)."""
     compile: bool = False
     """``torch.compile`` the model (CUDA)."""
+    cpu_threads: int = 0
+    """torch intra-op threads for a CPU run (0 = torch's default)."""
     seed: int = 0
     """Seed of weights and batches."""
     resume: bool = True
@@ -189,6 +191,8 @@ def train_denoiser(cfg: TrainConfig) -> TrainResult:
         raise ValueError("corpus: expected the path of a corpus folder with features")
     device = torch.device("cuda" if cfg.device == "auto" and torch.cuda.is_available() else
                           ("cpu" if cfg.device == "auto" else cfg.device))
+    if device.type == "cpu" and cfg.cpu_threads > 0:
+        torch.set_num_threads(cfg.cpu_threads)
     if device.type == "cuda":
         torch.backends.cuda.matmul.allow_tf32 = True
         torch.backends.cudnn.allow_tf32 = True
