@@ -189,3 +189,21 @@ def test_pack_round_trip(tmp_path, quantize, capsys):
     # Training reads a pack like a corpus folder.
     res = train_denoiser(_cfg(out, tmp_path / "run", steps=2))
     assert res.step == 2
+
+
+def test_sample_command(tmp_path, capsys):
+    from warp_physdiff.cli import main
+
+    root = write_corpus(tmp_path / "c", frames=(40, 50))
+    res = train_denoiser(_cfg(root, tmp_path / "run", steps=1))
+    out = tmp_path / "samples"
+    assert main(["sample-diffusion", "--weights", str(res.checkpoint), "--action", "walk", "--action", "jump",
+                 "--seconds", "1.5", "--steps", "3", "--out", str(out)]) == 0
+    prompts = json.loads((out / "prompts.json").read_text())
+    assert [p["action"] for p in prompts] == ["walk", "jump"] and prompts[0]["frames"] == 30
+    assert np.load(out / "sample_01.npy").shape == (30, 263)
+    assert main(["sample-diffusion", "--weights", str(res.checkpoint), "--action", "fly", "--seconds", "1", "--out", str(out)]) == 2
+    assert "unknown action" in capsys.readouterr().err
+    assert main(["sample-diffusion", "--weights", str(res.checkpoint), "--action", "walk", "--seconds", "3",
+                 "--out", str(out)]) == 2  # 60 frames > this model's 40
+    assert "lengths[0]" in capsys.readouterr().err

@@ -8,6 +8,7 @@ returns raw features too, so a physics projection never sees the model's normali
 from __future__ import annotations
 
 import os
+from pathlib import Path
 from typing import Iterable, Sequence
 
 import numpy as np
@@ -20,7 +21,16 @@ from .sampler import X0Hook, sample_loop
 from .scheduler import DiffusionScheduler
 from .text_encoder import check_texts
 
-__all__ = ["MotionGenerator"]
+__all__ = ["MotionGenerator", "shipped_weights"]
+
+SHIPPED_WEIGHTS = Path(__file__).resolve().parents[1] / "assets" / "diffusion" / "denoiser.pt"
+
+
+def shipped_weights() -> Path:
+    """Path of the denoiser weights shipped with the package (``FileNotFoundError`` if none is)."""
+    if not SHIPPED_WEIGHTS.is_file():
+        raise FileNotFoundError(f"no shipped denoiser weights at {SHIPPED_WEIGHTS}; pass a checkpoint path")
+    return SHIPPED_WEIGHTS
 
 
 class MotionGenerator:
@@ -41,7 +51,10 @@ class MotionGenerator:
         self._std = torch.from_numpy(bundle.std).to(self.device)
 
     @classmethod
-    def from_checkpoint(cls, path: str | os.PathLike, device="cpu", text_encoder=None) -> "MotionGenerator":
+    def from_checkpoint(cls, path: str | os.PathLike | None = None, device="cpu", text_encoder=None) -> "MotionGenerator":
+        """Load a checkpoint or exported weights file (None = the weights shipped in ``assets/diffusion``)."""
+        if path is None:
+            path = shipped_weights()
         return cls(load_denoiser(path, device), text_encoder, device)
 
     @property
