@@ -154,7 +154,7 @@ def test_train_command(tmp_path, capsys):
     root = write_corpus(tmp_path / "c", frames=(40, 50))
     args = ["train-diffusion", "--corpus", str(root), "--out", str(tmp_path / "run"), "--steps", "3",
             "--batch-size", "4", "--layers", "1", "--width", "32", "--heads", "2", "--ff-width", "64",
-            "--val-every", "0", "--export", str(tmp_path / "w.pt")]
+            "--val-every", "0", "--no-progress", "--export", str(tmp_path / "w.pt")]
     assert main(args) == 0
     assert "step 3 (3 this run" in capsys.readouterr().out
     assert load_denoiser(tmp_path / "w.pt").model.config.width == 32

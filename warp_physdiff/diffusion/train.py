@@ -298,6 +298,10 @@ def train_denoiser(cfg: TrainConfig) -> TrainResult:
             if val is not None and cfg.val_every and (step % cfg.val_every == 0 or step == cfg.steps):
                 last_val = val_loss()
                 writer.add_scalar("losses/val_mse_ema", last_val, step)
+                if not cfg.progress:
+                    rate = (step - start_step) / (time.time() - t0)
+                    print(f"step {step}: train mse {last_loss:.4f}, val mse (EMA) {last_val:.4f}, "
+                          f"lr {lr:.2e}, {rate:.1f} steps/s", flush=True)
             if step % cfg.ckpt_every == 0:
                 save_checkpoint(ckpt_path, payload())
     finally:
