@@ -53,6 +53,11 @@ def test_window_batcher(tmp_path):
         load_corpus(root, "test")
     with pytest.raises(ValueError, match="split"):
         load_corpus(root, "training")
+    index = json.loads((root / "index.json").read_text())
+    index["clips"][0]["captions"] = ["a caption written after the embeddings"]
+    (root / "index.json").write_text(json.dumps(index))
+    with pytest.raises(ValueError, match="stale embeddings"):
+        load_corpus(root, "train")
     (root / "text_emb.npy").unlink()
     with pytest.raises(FileNotFoundError, match="embed-captions"):
         load_corpus(root, "train", require_text=True)

@@ -113,7 +113,8 @@ def load_corpus(root: str | os.PathLike, split: str = "train", require_text: boo
         text_emb = np.load(root / TEXT_EMB_FILE).astype(np.float32)
         tindex = json.loads((root / TEXT_INDEX_FILE).read_text())
         text_model, text_clips = str(tindex.get("model", "")), tindex.get("clips", {})
-        if text_emb.ndim != 2 or text_emb.shape[0] != len(tindex.get("captions", [])):
+        text_captions = tindex.get("captions", [])
+        if text_emb.ndim != 2 or text_emb.shape[0] != len(text_captions):
             raise ValueError(f"corpus: {TEXT_EMB_FILE} has shape {text_emb.shape}, expected one row per caption "
                              f"of {TEXT_INDEX_FILE} ({len(tindex.get('captions', []))})")
     elif require_text:
@@ -138,10 +139,16 @@ def load_corpus(root: str | os.PathLike, split: str = "train", require_text: boo
             raise ValueError(f"corpus: {path.name} holds NaN or inf")
         if clip["content"] not in label:
             raise ValueError(f"corpus: clip {clip['id']} has content {clip['content']!r}, not in index contents")
+        clip_rows = [int(r) for r in text_clips.get(clip["id"], [])]
+        if text_emb is not None:
+            want = [c for c in (" ".join(str(c).split()) for c in clip.get("captions", []) or []) if c]
+            if [text_captions[r] for r in clip_rows] != want:
+                raise ValueError(f"corpus: {TEXT_INDEX_FILE} does not hold the captions of clip {clip['id']} in "
+                                 f"index.json (stale embeddings: run embed-captions again)")
         ids.append(clip["id"])
         feats.append(f)
         acts.append(label[clip["content"]])
-        rows.append([int(r) for r in text_clips.get(clip["id"], [])])
+        rows.append(clip_rows)
     if not ids:
         raise ValueError(f"corpus: no {split} clip with features under {fdir}")
     return FeatureCorpus(ids, feats, names, np.asarray(acts, dtype=np.int64), rows, text_emb, text_model,
