@@ -133,7 +133,7 @@ class _ScalarLog:
         except ImportError:
             print("tensorboard is not installed: scalars go to log.jsonl only")
             self._tb = None
-        self._file = open(out / "log.jsonl", "a")
+        self._file = open(out / "log.jsonl", "a", buffering=1)  # line-buffered: readable while training
 
     def add_scalar(self, tag: str, value: float, step: int) -> None:
         if self._tb is not None:
