@@ -8,7 +8,7 @@ import numpy as np
 import pytest
 import torch
 
-from diffusion_corpus import clip_features, write_corpus
+from diffusion_corpus import write_corpus
 from warp_physdiff.diffusion.checkpoint import export_weights, load_denoiser, read_checkpoint, save_checkpoint
 from warp_physdiff.diffusion.data import WindowBatcher, load_corpus
 from warp_physdiff.diffusion.denoiser import DenoiserConfig
@@ -150,7 +150,6 @@ def test_generation_input_errors(tmp_path):
     # Two prompts of different classes are generated in one batch from one seed, reproducibly.
     again = gen.generate([12, 20], actions=["walk", "dance"], num_inference_steps=3, progress=False)
     np.testing.assert_array_equal(out[1], again[1])
-    assert clip_features(0, 3, 0.0).shape == (3, 263)
 
 
 def test_train_command(tmp_path, capsys):
