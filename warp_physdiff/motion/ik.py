@@ -1,0 +1,276 @@
+"""Inverse kinematics: SMPL joint rotations from joint positions, batched in torch.
+
+:func:`ik_from_joints` takes the 22 HumanML3D joints (SMPL's first 22, SMPL order, Z up, metres)
+of any number of motions and returns the 24 SMPL rotations and the root translation.  It is
+mostly analytic, so it is fast enough to run inside the diffusion sampling loop:
+
+* every body's world orientation is a two-vector (TRIAD) frame: its bone to its child gives the
+  primary direction, and a side vector fixes the twist about it (pelvis: the hip line; spine: the
+  hip line blended with the shoulder line, 1/3 and 2/3 up the spine; chest: the collar line;
+  thighs and upper arms: the knee / elbow bend plane, falling back to the parent's axis when the
+  limb is nearly straight; shins, forearms, feet, neck and collars: the parent's axis);
+* leaf bodies (head, toes, wrists, hands) take their parent's orientation (no twist of their own);
+* optionally a few gradient iterations (:class:`IKConfig`) polish the joint positions.
+
+The rest pose (all bodies parallel to the world, :mod:`warp_physdiff.body.skeleton`) maps to
+identity rotations, and joints made by forward kinematics of the default skeleton with
+non-degenerate limbs are recovered to float precision.  For inputs whose bone lengths differ
+from the skeleton's (noisy or differently proportioned joints) every bone *direction* is matched
+and the errors accumulate along the chains.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+import torch
+
+from ..body import skeleton
+from . import rotations as rot
+from .motion import Motion, forward_kinematics
+
+__all__ = ["IKConfig", "ik_from_joints", "ik_motion", "refine_ik", "quat_continuous_torch"]
+
+J22 = skeleton.HUMANML3D_NUM_JOINTS
+_N = {n: i for i, n in enumerate(skeleton.SMPL_JOINT_NAMES)}
+
+
+@dataclass
+class IKConfig:
+    """Settings of :func:`ik_from_joints`."""
+
+    iterations: int = 0
+    """Gradient (Adam) iterations polishing the analytic solution; 0 = analytic only."""
+    learning_rate: float = 0.01
+    """Adam step on the rotation-vector corrections [rad]."""
+    straight_angle_deg: float = 25.0
+    """Knee/elbow bend below which the twist blends towards the parent's axis [deg]."""
+    eps: float = 1e-8
+    """Guard against zero-length vectors [m]."""
+
+
+def _normalize(v, eps):
+    return v / v.norm(dim=-1, keepdim=True).clamp_min(eps)
+
+
+def _triad(a, b, eps):
+    """Frames (..., 3, 3) whose first column is along ``a`` and second in the (a, b) plane."""
+    e1 = _normalize(a, eps)
+    b = b - (b * e1).sum(-1, keepdim=True) * e1
+    # b parallel to a: fall back to any perpendicular (never happens for the rest vectors)
+    fallback = torch.cross(e1, torch.tensor([0.0, 0.0, 1.0], dtype=a.dtype, device=a.device).expand_as(e1), dim=-1)
+    fallback2 = torch.cross(e1, torch.tensor([1.0, 0.0, 0.0], dtype=a.dtype, device=a.device).expand_as(e1), dim=-1)
+    fallback = torch.where(fallback.norm(dim=-1, keepdim=True) > 1e-3, fallback, fallback2)
+    b = torch.where(b.norm(dim=-1, keepdim=True) > 1e-6, b, fallback)
+    e2 = _normalize(b, eps)
+    e3 = torch.cross(e1, e2, dim=-1)
+    return torch.stack([e1, e2, e3], -1)
+
+
+def _align(a0, b0, a, b, eps):
+    """Rotation matrices R (..., 3, 3) with R a0 || a and R b0 in the (a, b) half plane."""
+    F0 = _triad(a0, b0, eps)
+    F = _triad(a, b, eps)
+    return F @ F0.transpose(-1, -2)
+
+
+def _bend_side(upper, lower, inherited, sin0, flip, eps):
+    """Side vector of a two-bone limb: the bend normal, blended towards ``inherited`` when straight."""
+    n = torch.cross(upper, lower, dim=-1)
+    scale = (upper.norm(dim=-1, keepdim=True) * lower.norm(dim=-1, keepdim=True)).clamp_min(eps)
+    m = n / scale  # |m| = sin(bend)
+    if flip:  # a knee bent the "wrong" way is hyperextended, not twisted by 180 degrees
+        m = torch.where((m * inherited).sum(-1, keepdim=True) < 0, -m, m)
+    s = m.norm(dim=-1, keepdim=True)
+    w = (s / sin0).clamp(0.0, 1.0)
+    return w * m / s.clamp_min(eps) + (1.0 - w) * inherited
+
+
+def _solve_globals(P, offsets, cfg: IKConfig):
+    """World rotation matrices (..., 24, 3, 3) of the bodies from joint positions P (..., 22, 3)."""
+    eps = cfg.eps
+    sin0 = float(np.sin(np.deg2rad(cfg.straight_angle_deg)))
+    off = offsets
+    ex = torch.tensor([1.0, 0.0, 0.0], dtype=P.dtype, device=P.device).expand(P.shape[:-2] + (3,))
+    ey = torch.tensor([0.0, 1.0, 0.0], dtype=P.dtype, device=P.device).expand(P.shape[:-2] + (3,))
+    ez = torch.tensor([0.0, 0.0, 1.0], dtype=P.dtype, device=P.device).expand(P.shape[:-2] + (3,))
+    R = [None] * skeleton.NUM_JOINTS
+    j = lambda name: P[..., _N[name], :]  # noqa: E731
+    o = lambda name: off[_N[name]].expand(P.shape[:-2] + (3,))  # noqa: E731
+
+    # rest (body-frame) vectors computed exactly like the targets, so the rest pose maps to identity
+    rest = torch.as_tensor(skeleton.rest_joint_positions(offsets.detach().cpu().numpy()),
+                           dtype=P.dtype, device=P.device).expand(P.shape[:-2] + (24, 3))
+    rj = lambda name: rest[..., _N[name], :]  # noqa: E731
+
+    # pelvis: the hip line, then up to Spine1 from the hips' midpoint
+    def pelvis_vectors(X):
+        lat = X[..., _N["L_Hip"], :] - X[..., _N["R_Hip"], :]
+        up = X[..., _N["Spine1"], :] - 0.5 * (X[..., _N["L_Hip"], :] + X[..., _N["R_Hip"], :])
+        return lat, up
+
+    lat_r, up_r = pelvis_vectors(rest)
+    lat_t, up_t = pelvis_vectors(P)
+    R[0] = _align(lat_r, up_r, lat_t, up_t, eps)
+
+    sh_t = j("L_Shoulder") - j("R_Shoulder")
+    sh_r = rj("L_Shoulder") - rj("R_Shoulder")
+    hip_lat_t = _normalize(lat_t, eps)
+    sh_lat_t = _normalize(sh_t, eps)
+    hip_lat_r = _normalize(lat_r, eps)
+    sh_lat_r = _normalize(sh_r, eps)
+    for name, child, alpha in (("Spine1", "Spine2", 1.0 / 3.0), ("Spine2", "Spine3", 2.0 / 3.0)):
+        side_t = (1 - alpha) * hip_lat_t + alpha * sh_lat_t
+        side_r = (1 - alpha) * hip_lat_r + alpha * sh_lat_r
+        R[_N[name]] = _align(o(child), side_r, j(child) - j(name), side_t, eps)
+    R[_N["Spine3"]] = _align(o("Neck"), rj("L_Collar") - rj("R_Collar"), j("Neck") - j("Spine3"),
+                             j("L_Collar") - j("R_Collar"), eps)
+    R9 = R[_N["Spine3"]]
+    R[_N["Neck"]] = _align(o("Head"), ey, j("Head") - j("Neck"), R9[..., :, 1], eps)
+    R[_N["Head"]] = R[_N["Neck"]]
+    for s in ("L", "R"):
+        collar, shoulder, elbow, wrist = (f"{s}_Collar", f"{s}_Shoulder", f"{s}_Elbow", f"{s}_Wrist")
+        R[_N[collar]] = _align(o(shoulder), ex, j(shoulder) - j(collar), R9[..., :, 0], eps)
+        hinge = -ez if s == "L" else ez  # elbow flexion axis at rest (forearm swings to +X)
+        inh_t = R[_N[collar]] @ hinge[..., None]
+        side_t = _bend_side(j(elbow) - j(shoulder), j(wrist) - j(elbow), inh_t[..., 0], sin0, False, eps)
+        side_r = _bend_side(rj(elbow) - rj(shoulder), rj(wrist) - rj(elbow), hinge, sin0, False, eps)
+        R[_N[shoulder]] = _align(o(elbow), side_r, j(elbow) - j(shoulder), side_t, eps)
+        R[_N[elbow]] = _align(o(wrist), side_r, j(wrist) - j(elbow), (R[_N[shoulder]] @ side_r[..., None])[..., 0], eps)
+        R[_N[wrist]] = R[_N[elbow]]
+        R[_N[f"{s}_Hand"]] = R[_N[wrist]]
+
+        hip, knee, ankle, foot = (f"{s}_Hip", f"{s}_Knee", f"{s}_Ankle", f"{s}_Foot")
+        inh_t = (R[0] @ ey[..., None])[..., 0]
+        side_t = _bend_side(j(knee) - j(hip), j(ankle) - j(knee), inh_t, sin0, True, eps)
+        side_r = _bend_side(rj(knee) - rj(hip), rj(ankle) - rj(knee), ey, sin0, True, eps)
+        R[_N[hip]] = _align(o(knee), side_r, j(knee) - j(hip), side_t, eps)
+        R[_N[knee]] = _align(o(ankle), side_r, j(ankle) - j(knee), (R[_N[hip]] @ side_r[..., None])[..., 0], eps)
+        R[_N[ankle]] = _align(o(foot), ey, j(foot) - j(ankle), (R[_N[knee]] @ ey[..., None])[..., 0], eps)
+        R[_N[foot]] = R[_N[ankle]]
+    return torch.stack(R, -3)
+
+
+def quat_continuous_torch(q, dim: int = -3):
+    """Flip quaternion signs (..., T, J, 4) along the time axis ``dim`` so neighbours have dot >= 0."""
+    qm = q.movedim(dim, 0)
+    dots = (qm[1:] * qm[:-1]).sum(-1, keepdim=True)
+    sign = torch.where(dots < 0, -torch.ones_like(dots), torch.ones_like(dots))
+    sign = torch.cat([torch.ones_like(qm[:1, ..., :1]), torch.cumprod(sign, 0)], 0)
+    return (qm * sign).movedim(0, dim)
+
+
+def _rotvec_to_quat_smooth(r):
+    """Exp map (..., 3) -> (..., 4) with a finite gradient at zero (for the optimiser)."""
+    angle = ((r * r).sum(-1, keepdim=True) + 1e-12).sqrt()
+    return torch.cat([torch.cos(0.5 * angle), r * (torch.sin(0.5 * angle) / angle)], -1)
+
+
+def _globals_to_locals(Rg):
+    parents = skeleton.SMPL_PARENTS
+    local = [Rg[..., 0, :, :]]
+    for i in range(1, skeleton.NUM_JOINTS):
+        local.append(Rg[..., parents[i], :, :].transpose(-1, -2) @ Rg[..., i, :, :])
+    return torch.stack(local, -3)
+
+
+def refine_ik(root_pos, joint_quat, targets, weights, iterations: int, learning_rate: float = 0.01,
+              offsets=skeleton.REST_OFFSETS, smooth_weight: float = 0.0, prior_weight: float = 0.0):
+    """Polish rotations so forward kinematics meets ``targets``, by Adam on rotation-vector corrections.
+
+    Args:
+        root_pos: (..., T, 3) pelvis positions [m], torch.
+        joint_quat: (..., T, 24, 4) w-x-y-z SMPL rotations (root world, others local), torch.
+        targets: (..., T, K, 3) target positions [m] of SMPL joints 0..K-1 (K <= 24).
+        weights: (K,) weight of each target joint.
+        iterations: number of Adam steps.
+        smooth_weight: weight of the squared second time difference of the solved joint positions
+            (time axis -2 of ``root_pos``).
+        prior_weight: weight of the squared correction angles (keeps free joints at the analytic
+            solution).
+
+    Returns:
+        ``(root_pos, joint_quat)`` refined, detached, same shapes.
+    """
+    if iterations <= 0:
+        return root_pos, joint_quat
+    K = targets.shape[-2]
+    off = torch.as_tensor(np.array(offsets), dtype=root_pos.dtype, device=root_pos.device)
+    w = torch.as_tensor(weights, dtype=root_pos.dtype, device=root_pos.device)
+    d_rot = torch.zeros(joint_quat.shape[:-1] + (3,), dtype=root_pos.dtype, device=root_pos.device,
+                        requires_grad=True)
+    d_pos = torch.zeros_like(root_pos, requires_grad=True)
+    opt = torch.optim.Adam([d_rot, d_pos], lr=learning_rate)
+    base_q = joint_quat.detach()
+    base_p = root_pos.detach()
+    for _ in range(iterations):
+        opt.zero_grad()
+        q = rot.quat_mul(base_q, _rotvec_to_quat_smooth(d_rot))
+        pos, _ = forward_kinematics(base_p + d_pos, q, off)
+        err = ((pos[..., :K, :] - targets) ** 2).sum(-1)
+        loss = (err * w).sum(-1).mean()
+        if smooth_weight > 0 and pos.shape[-3] > 2:
+            acc = pos[..., 2:, :, :] - 2 * pos[..., 1:-1, :, :] + pos[..., :-2, :, :]
+            loss = loss + smooth_weight * (acc ** 2).sum(-1).sum(-1).mean()
+        if prior_weight > 0:
+            loss = loss + prior_weight * (d_rot ** 2).sum(-1).sum(-1).mean()
+        loss.backward()
+        opt.step()
+    with torch.no_grad():
+        q = rot.quat_normalize(rot.quat_mul(base_q, rot.quat_from_rotvec(d_rot)))
+        return (base_p + d_pos).detach(), q.detach()
+
+
+def ik_from_joints(joints, offsets=skeleton.REST_OFFSETS, config: IKConfig | None = None, device=None):
+    """SMPL rotations and root translation from 22 HumanML3D joint positions.
+
+    Args:
+        joints: (..., T, 22, 3) joint positions in SMPL order (SMPL's first 22 joints), Z up, X
+            forward, metres; numpy array or torch tensor.  Any leading batch shape.
+        offsets: (24, 3) rest offsets of the skeleton to solve for [m].
+        config: :class:`IKConfig` (default: analytic only).
+        device: torch device to compute on (default: the input tensor's device, or CPU).
+
+    Returns:
+        ``(root_pos (..., T, 3), joint_quat (..., T, 24, 4))``: the pelvis position [m] and w-x-y-z
+        rotations (row 0 the pelvis's world orientation, the others local), sign-continuous in
+        time; numpy float64 for numpy input, torch (input dtype, ``device``) for torch input.
+    """
+    cfg = config or IKConfig()
+    is_np = not isinstance(joints, torch.Tensor)
+    x = torch.as_tensor(np.asarray(joints, dtype=np.float64)) if is_np else joints
+    if x.ndim < 3 or x.shape[-1] != 3 or x.shape[-2] != J22:
+        raise ValueError(f"joints: expected shape (..., T, {J22}, 3), got {tuple(x.shape)}")
+    if not torch.is_floating_point(x):
+        x = x.double()
+    if device is not None:
+        x = x.to(device)
+    if not torch.isfinite(x).all():
+        flat = torch.isfinite(x).reshape(-1, x.shape[-3], J22 * 3).all(-1).all(0)
+        frame = int(torch.nonzero(~flat)[0, 0])
+        raise ValueError(f"joints: non-finite value (NaN or inf) at frame {frame}")
+    off = torch.as_tensor(np.array(offsets, dtype=np.float64), dtype=x.dtype, device=x.device)
+    if off.shape != (skeleton.NUM_JOINTS, 3):
+        raise ValueError(f"offsets: expected shape ({skeleton.NUM_JOINTS}, 3), got {tuple(off.shape)}")
+    with torch.no_grad():
+        Rg = _solve_globals(x, off, cfg)
+        q = rot.matrix_to_quat(_globals_to_locals(Rg))
+        q = quat_continuous_torch(q, dim=-3)
+        root = x[..., 0, :].clone()
+    if cfg.iterations > 0:
+        w = torch.ones(J22, dtype=x.dtype, device=x.device)
+        root, q = refine_ik(root, q, x, w, cfg.iterations, cfg.learning_rate, off)
+    if is_np:
+        return root.cpu().numpy(), q.cpu().numpy()
+    return root, q
+
+
+def ik_motion(joints, fps: float, offsets=skeleton.REST_OFFSETS, config: IKConfig | None = None,
+              name: str = "", meta: dict | None = None) -> Motion:
+    """:func:`ik_from_joints` of one motion's joints (T, 22, 3) as a :class:`Motion` at ``fps``."""
+    j = np.asarray(joints.detach().cpu() if isinstance(joints, torch.Tensor) else joints, dtype=np.float64)
+    if j.ndim != 3:
+        raise ValueError(f"joints: expected shape (T, {J22}, 3) for one motion, got {j.shape}")
+    root, q = ik_from_joints(j, offsets, config)
+    return Motion(fps, root, q, offsets, name, dict(meta or {}))

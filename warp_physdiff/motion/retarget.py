@@ -1,0 +1,303 @@
+"""Retargeting source skeletons (Bandai-Namco BVH, DeepMimic) onto the SMPL skeleton.
+
+The way through
+---------------
+1. The source's world joint positions (Z up, metres) come from its own forward kinematics.
+2. They are scaled about the origin by ``SMPL leg length / source leg length`` (hip-knee-ankle,
+   median over frames).
+3. A 22-joint SMPL target is built: *mapped* SMPL joints take their source joint's position;
+   *free* SMPL joints (no source twin) are placed from the source: the pelvis from the hips'
+   frame, Spine1-3 at SMPL's arc-length fractions along the source's spine polyline (pelvis ->
+   source spine joints -> neck), and a few (DeepMimic toes, head and collars) from the
+   orientation of a source body times SMPL's rest offset.
+4. :func:`warp_physdiff.motion.ik.ik_from_joints` solves the rotations analytically (every SMPL
+   bone along its source bone); Adam iterations then pull the mapped leg joints onto their
+   source positions (feet contacts matter most for physics) while the upper body is held near
+   the analytic solution and a smoothness term acts over time, see :class:`RetargetConfig`.
+   The upper body keeps the source's bone directions rather than its positions: the two
+   skeletons' proportions differ (Bandai-Namco's torso is ~14 cm shorter than SMPL's at equal
+   leg length), and matching positions there would bend the spine.
+5. The motion is placed with its lowest body point (the collision geometry of
+   :func:`warp_physdiff.body.geometry.default_geoms`) on the ground z = 0, moved so that frame 0
+   has its pelvis above the origin facing +X.
+
+The per-joint position error over the mapped joints (after scaling) is returned with the motion.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+import torch
+
+from ..body import skeleton
+from ..body.geometry import GeomType, default_geoms
+from . import ik as ik_mod
+from . import ops
+from . import rotations as rot
+from .motion import Motion
+
+__all__ = [
+    "RetargetMap",
+    "RetargetConfig",
+    "RetargetResult",
+    "BANDAI_MAP",
+    "DEEPMIMIC_MAP",
+    "retarget",
+    "lowest_point",
+    "smpl_leg_length",
+]
+
+_N = {n: i for i, n in enumerate(skeleton.SMPL_JOINT_NAMES)}
+_LEG_JOINTS = ("L_Hip", "R_Hip", "L_Knee", "R_Knee", "L_Ankle", "R_Ankle", "L_Foot", "R_Foot")
+
+
+@dataclass(frozen=True)
+class RetargetMap:
+    """How a source skeleton's joints correspond to SMPL's.
+
+    Attributes:
+        name: the source's name.
+        joints: SMPL joint name -> source joint name, for the mapped joints.
+        spine: source joints between the hips and the neck, bottom to top (the polyline on which
+            SMPL's Spine1-3 are placed).
+        oriented: SMPL joint name -> (source body name, SMPL anchor joint name): the joint is placed
+            at the anchor's target plus the source body's world rotation times SMPL's rest
+            offset from the anchor (for sources whose bodies are parallel to the world at rest).
+        leg: (hip, knee, ankle) source names of one leg, for the scale.
+    """
+
+    name: str
+    joints: dict[str, str]
+    spine: tuple[str, ...]
+    oriented: dict[str, tuple[str, str]] = field(default_factory=dict)
+    leg: tuple[str, str, str] = ("", "", "")
+
+    def required(self) -> list[str]:
+        """Every source joint name the map reads."""
+        names = list(self.joints.values()) + list(self.spine) + [b for b, _ in self.oriented.values()]
+        names += list(self.leg)
+        return list(dict.fromkeys(names))
+
+    def free_joints(self) -> list[str]:
+        """SMPL joints (of the first 22) without a source twin."""
+        return [n for n in skeleton.SMPL_JOINT_NAMES[:skeleton.HUMANML3D_NUM_JOINTS] if n not in self.joints]
+
+
+BANDAI_MAP = RetargetMap(
+    name="bandai-namco",
+    joints={
+        "L_Hip": "UpperLeg_L", "R_Hip": "UpperLeg_R", "L_Knee": "LowerLeg_L", "R_Knee": "LowerLeg_R",
+        "L_Ankle": "Foot_L", "R_Ankle": "Foot_R", "L_Foot": "Toes_L", "R_Foot": "Toes_R",
+        "Neck": "Neck", "Head": "Head", "L_Collar": "Shoulder_L", "R_Collar": "Shoulder_R",
+        "L_Shoulder": "UpperArm_L", "R_Shoulder": "UpperArm_R", "L_Elbow": "LowerArm_L",
+        "R_Elbow": "LowerArm_R", "L_Wrist": "Hand_L", "R_Wrist": "Hand_R",
+    },
+    spine=("Spine", "Chest"),
+    leg=("UpperLeg_L", "LowerLeg_L", "Foot_L"),
+)
+"""Bandai-Namco's actor skeleton (Hips > Spine > Chest > Neck > Head; Chest > Shoulder > UpperArm >
+LowerArm > Hand; Hips > UpperLeg > LowerLeg > Foot > Toes).  Free: Pelvis, Spine1-3."""
+
+DEEPMIMIC_MAP = RetargetMap(
+    name="deepmimic",
+    joints={
+        "L_Hip": "left_hip", "R_Hip": "right_hip", "L_Knee": "left_knee", "R_Knee": "right_knee",
+        "L_Ankle": "left_ankle", "R_Ankle": "right_ankle", "Neck": "neck",
+        "L_Shoulder": "left_shoulder", "R_Shoulder": "right_shoulder", "L_Elbow": "left_elbow",
+        "R_Elbow": "right_elbow", "L_Wrist": "left_wrist", "R_Wrist": "right_wrist",
+    },
+    spine=("chest",),
+    oriented={
+        "L_Foot": ("left_ankle", "L_Ankle"), "R_Foot": ("right_ankle", "R_Ankle"),
+        "Head": ("neck", "Neck"), "L_Collar": ("chest", "Spine3"), "R_Collar": ("chest", "Spine3"),
+    },
+    leg=("left_hip", "left_knee", "left_ankle"),
+)
+"""DeepMimic's humanoid3d (root > chest > neck; chest > shoulder > elbow > wrist; root > hip > knee >
+ankle).  Free: Pelvis, Spine1-3; placed from body orientations: toes, head, collars."""
+
+
+@dataclass
+class RetargetConfig:
+    """Settings of :func:`retarget`."""
+
+    iterations: int = 40
+    """Adam iterations after the analytic IK (0 = analytic only)."""
+    learning_rate: float = 0.01
+    """Adam step on the rotation-vector corrections [rad] and root shift [m]."""
+    hold_weight: float = 0.1
+    """Weight holding the upper body (and free joints) at the analytic solution; the mapped leg
+    joints (hips, knees, ankles, toes) weigh 1 towards their source positions."""
+    smooth_weight: float = 1.0
+    """Weight of the squared second time difference of the joint positions."""
+    ground_percentile: float = 10.0
+    """Percentile over frames of the lowest body point that is put at z = 0."""
+    chunk_frames: int = 2000
+    """Frames solved at once by the optimiser (longer clips are solved in overlapping chunks)."""
+
+
+@dataclass
+class RetargetResult:
+    """A retargeted motion and its error.
+
+    Attributes:
+        motion: the SMPL motion (Z up, ground at z = 0, frame 0 facing +X).
+        joint_error: (T, K) distance [m] of each mapped SMPL joint from its scaled source joint.
+        mapped: names of the K mapped SMPL joints, in the columns' order.
+        scale: the scale applied to the source.
+    """
+
+    motion: Motion
+    joint_error: np.ndarray
+    mapped: list[str]
+    scale: float
+
+
+def smpl_leg_length(offsets=skeleton.REST_OFFSETS) -> float:
+    """Hip-knee plus knee-ankle rest length of SMPL's left leg [m]."""
+    off = np.asarray(offsets)
+    return float(np.linalg.norm(off[_N["L_Knee"]]) + np.linalg.norm(off[_N["L_Ankle"]]))
+
+
+def _frame(lat, up):
+    """Rotation matrices (T, 3, 3) with Y along ``lat`` and Z close to ``up``."""
+    y = lat / np.linalg.norm(lat, axis=-1, keepdims=True).clip(1e-9)
+    z = up - (up * y).sum(-1, keepdims=True) * y
+    z = z / np.linalg.norm(z, axis=-1, keepdims=True).clip(1e-9)
+    x = np.cross(y, z)
+    return np.stack([x, y, z], -1)
+
+
+def _along_polyline(points, fractions):
+    """Points at arc-length ``fractions`` (K,) along polylines ``points`` (T, M, 3) -> (T, K, 3)."""
+    seg = np.linalg.norm(np.diff(points, axis=1), axis=-1)  # (T, M-1)
+    cum = np.concatenate([np.zeros((points.shape[0], 1)), np.cumsum(seg, 1)], 1)
+    total = cum[:, -1:].clip(1e-9)
+    out = []
+    for f in fractions:
+        s = f * total  # (T, 1)
+        k = np.clip((cum[:, 1:] < s).sum(1), 0, seg.shape[1] - 1)
+        t = ((s[:, 0] - cum[np.arange(len(k)), k]) / seg[np.arange(len(k)), k].clip(1e-9)).clip(0, 1)
+        a = points[np.arange(len(k)), k]
+        b = points[np.arange(len(k)), k + 1]
+        out.append(a + t[:, None] * (b - a))
+    return np.stack(out, 1)
+
+
+def _targets(src_pos, src_rot, names, rmap: RetargetMap, offsets):
+    """Targets (T, 22, 3) and a mask (22,) of mapped joints, from scaled source positions."""
+    idx = {n: i for i, n in enumerate(names)}
+    T = src_pos.shape[0]
+    tgt = np.zeros((T, skeleton.HUMANML3D_NUM_JOINTS, 3))
+    mapped = np.zeros(skeleton.HUMANML3D_NUM_JOINTS, dtype=bool)
+    for smpl_name, src_name in rmap.joints.items():
+        tgt[:, _N[smpl_name]] = src_pos[:, idx[src_name]]
+        mapped[_N[smpl_name]] = True
+    off = np.asarray(offsets)
+    rest = skeleton.rest_joint_positions(off)
+    # pelvis from the hips' frame
+    lh, rh = tgt[:, _N["L_Hip"]], tgt[:, _N["R_Hip"]]
+    mid = 0.5 * (lh + rh)
+    spine_pts = np.stack([src_pos[:, idx[n]] for n in rmap.spine], 1)
+    Rp = _frame(lh - rh, spine_pts[:, 0] - mid)
+    rest_mid = 0.5 * (rest[_N["L_Hip"]] + rest[_N["R_Hip"]])
+    tgt[:, _N["Pelvis"]] = mid + np.einsum("tab,b->ta", Rp, rest[_N["Pelvis"]] - rest_mid)
+    # Spine1-3 along the source spine
+    chain = [_N[n] for n in ("Spine1", "Spine2", "Spine3", "Neck")]
+    lengths = np.linalg.norm(off[chain], axis=-1)
+    fractions = np.cumsum(lengths)[:-1] / lengths.sum()
+    poly = np.concatenate([tgt[:, None, _N["Pelvis"]], spine_pts, tgt[:, None, _N["Neck"]]], 1)
+    sp = _along_polyline(poly, fractions)
+    for k, n in enumerate(("Spine1", "Spine2", "Spine3")):
+        tgt[:, _N[n]] = sp[:, k]
+    for smpl_name, (body, anchor) in rmap.oriented.items():
+        rel = rest[_N[smpl_name]] - rest[_N[anchor]]
+        tgt[:, _N[smpl_name]] = tgt[:, _N[anchor]] + np.einsum("tab,b->ta", src_rot[:, idx[body]], rel)
+    return tgt, mapped
+
+
+def lowest_point(motion: Motion, geoms=None) -> np.ndarray:
+    """Height [m] of the lowest point of the collision geometry in every frame, shape (T,)."""
+    geoms = default_geoms() if geoms is None else geoms
+    joints, gq = motion.joints, motion.global_quat
+    low = np.full(motion.num_frames, np.inf)
+    for g in geoms:
+        R = rot.quat_to_matrix(rot.quat_mul(gq[:, g.body], g.quat))  # (T, 3, 3) geom frame in world
+        c = joints[:, g.body] + rot.quat_rotate(gq[:, g.body], np.broadcast_to(g.pos, (motion.num_frames, 3)))
+        if g.type == GeomType.SPHERE:
+            z = c[:, 2] - g.size[0]
+        elif g.type == GeomType.CAPSULE:
+            z = c[:, 2] - np.abs(R[:, 2, 2]) * g.size[1] - g.size[0]
+        else:
+            z = c[:, 2] - np.abs(R[:, 2, :]) @ g.size
+        low = np.minimum(low, z)
+    return low
+
+
+def retarget(src_pos, src_rot, names, fps: float, rmap: RetargetMap, config: RetargetConfig | None = None,
+             offsets=skeleton.REST_OFFSETS, name: str = "", meta: dict | None = None) -> RetargetResult:
+    """Retarget a source motion onto the SMPL skeleton.
+
+    Args:
+        src_pos: (T, J, 3) source world joint positions, Z up, metres.
+        src_rot: (T, J, 3, 3) source world body rotations (used for ``rmap.oriented`` only).
+        names: the J source joint names.
+        fps: frame rate of the source (and of the result).
+        rmap: the joint correspondence (:data:`BANDAI_MAP`, :data:`DEEPMIMIC_MAP` or your own).
+
+    Raises:
+        ValueError: naming the source joints the map needs that the skeleton lacks.
+    """
+    cfg = config or RetargetConfig()
+    names = list(names)
+    missing = [n for n in rmap.required() if n not in names]
+    if missing:
+        raise ValueError(f"names: the source skeleton lacks joint(s) {', '.join(missing)} needed by the "
+                         f"{rmap.name} joint map")
+    src_pos = np.asarray(src_pos, dtype=np.float64)
+    if src_pos.ndim != 3 or src_pos.shape[1:] != (len(names), 3):
+        raise ValueError(f"src_pos: expected shape (T, {len(names)}, 3), got {src_pos.shape}")
+    from .motion import check_finite
+
+    check_finite("src_pos", src_pos)
+    idx = {n: i for i, n in enumerate(names)}
+    h, k, a = (idx[n] for n in rmap.leg)
+    src_leg = np.median(np.linalg.norm(src_pos[:, k] - src_pos[:, h], axis=-1)
+                        + np.linalg.norm(src_pos[:, a] - src_pos[:, k], axis=-1))
+    if not src_leg > 1e-6:
+        raise ValueError(f"src_pos: the source leg ({', '.join(rmap.leg)}) has zero length")
+    scale = smpl_leg_length(offsets) / float(src_leg)
+    pos = src_pos * scale
+    tgt, mapped = _targets(pos, np.asarray(src_rot, dtype=np.float64), names, rmap, offsets)
+
+    root, quat = ik_mod.ik_from_joints(tgt, offsets)
+    if cfg.iterations > 0:
+        legs = np.zeros(skeleton.HUMANML3D_NUM_JOINTS, dtype=bool)
+        legs[[_N[n] for n in _LEG_JOINTS]] = True
+        legs &= mapped
+        analytic = Motion(fps, root, quat, offsets).joints[:, :skeleton.HUMANML3D_NUM_JOINTS]
+        goal = np.where(legs[None, :, None], tgt, analytic)
+        w = np.where(legs, 1.0, cfg.hold_weight)
+        T = tgt.shape[0]
+        step = max(cfg.chunk_frames, 16)
+        out_r, out_q = root.copy(), quat.copy()
+        for s in range(0, T, step):
+            lo, hi = max(0, s - 8), min(T, s + step + 8)
+            r_t, q_t = ik_mod.refine_ik(torch.as_tensor(root[lo:hi]), torch.as_tensor(quat[lo:hi]),
+                                        torch.as_tensor(goal[lo:hi]), w, cfg.iterations, cfg.learning_rate,
+                                        offsets, smooth_weight=cfg.smooth_weight)
+            out_r[s:min(T, s + step)] = r_t.numpy()[s - lo:s - lo + min(T, s + step) - s]
+            out_q[s:min(T, s + step)] = q_t.numpy()[s - lo:s - lo + min(T, s + step) - s]
+        root, quat = out_r, rot.quat_continuous(out_q)
+    motion = Motion(fps, root, quat, offsets, name, dict(meta or {}))
+    err = np.linalg.norm(motion.joints[:, :skeleton.HUMANML3D_NUM_JOINTS][:, mapped] - tgt[:, mapped], axis=-1)
+    motion = ops.normalize_heading(motion)
+    low = lowest_point(motion)
+    dz = -float(np.percentile(low, cfg.ground_percentile))
+    root2 = motion.root_pos.copy()
+    root2[:, 2] += dz
+    motion = Motion(fps, root2, motion.joint_quat, motion.offsets, name, dict(meta or {}))
+    mapped_names = [skeleton.SMPL_JOINT_NAMES[i] for i in np.nonzero(mapped)[0]]
+    return RetargetResult(motion, err, mapped_names, scale)
