@@ -445,6 +445,7 @@ def prepare_corpus(config: CorpusConfig) -> Path:
     out.parent.mkdir(parents=True, exist_ok=True)
     t0 = time.time()
     tmp = Path(tempfile.mkdtemp(prefix=f".{out.name}.tmp-", dir=out.parent))
+    os.chmod(tmp, 0o755)  # mkdtemp makes it private; the corpus is for every user of the machine
     try:
         src_dir = tmp / "_sources"
         bandai_root = _extract(cfg.bandai, src_dir / "bandai", "bandai") if cfg.bandai else None
