@@ -5,7 +5,8 @@ of any number of motions and returns the 24 SMPL rotations and the root translat
 mostly analytic, so it is fast enough to run inside the diffusion sampling loop:
 
 * every body's world orientation is a two-vector (TRIAD) frame: its bone to its child gives the
-  primary direction, and a side vector fixes the twist about it (pelvis: the hip line; spine: the
+  primary direction (aimed from the joint's solved position at the child's target, so errors do
+  not add up along a chain; :attr:`IKConfig.follow`), and a side vector fixes the twist about it (pelvis: the hip line; spine: the
   hip line blended with the shoulder line, 1/3 and 2/3 up the spine; chest: the collar line;
   thighs and upper arms: the knee / elbow bend plane, falling back to the parent's axis when the
   limb is nearly straight; shins, forearms, feet, neck and collars: the parent's axis);
@@ -13,10 +14,10 @@ mostly analytic, so it is fast enough to run inside the diffusion sampling loop:
 * optionally a few gradient iterations (:class:`IKConfig`) polish the joint positions.
 
 The rest pose (all bodies parallel to the world, :mod:`warp_physdiff.body.skeleton`) maps to
-identity rotations, and joints made by forward kinematics of the default skeleton with
-non-degenerate limbs are recovered to float precision.  For inputs whose bone lengths differ
-from the skeleton's (noisy or differently proportioned joints) every bone *direction* is matched
-and the errors accumulate along the chains.
+identity rotations, and joints made by forward kinematics of the default skeleton are recovered
+to float precision.  For inputs whose bone lengths differ from the skeleton's (noisy or
+differently proportioned joints) the solved joints land on the ray from their solved parent to
+their target; with ``follow="none"`` every bone keeps its input direction instead.
 """
 
 from __future__ import annotations
@@ -44,6 +45,11 @@ class IKConfig:
     """Gradient (Adam) iterations polishing the analytic solution; 0 = analytic only."""
     learning_rate: float = 0.01
     """Adam step on the rotation-vector corrections [rad]."""
+    follow: str = "all"
+    """Which chains aim each bone from the joint's solved position (so that errors do not add up
+    along the chain and joints land near their targets): ``"all"``, ``"legs"`` or ``"none"``.
+    The others aim from the parent's target, keeping every bone's direction (retargeting between
+    differently proportioned skeletons)."""
     straight_angle_deg: float = 25.0
     """Knee/elbow bend below which the twist blends towards the parent's axis [deg]."""
     eps: float = 1e-8
@@ -88,7 +94,8 @@ def _bend_side(upper, lower, inherited, sin0, flip, eps):
 
 
 def _solve_globals(P, offsets, cfg: IKConfig):
-    """World rotation matrices (..., 24, 3, 3) of the bodies from joint positions P (..., 22, 3)."""
+    """World rotation matrices (..., 24, 3, 3) of the bodies and the root position (..., 3) from
+    joint positions P (..., 22, 3)."""
     eps = cfg.eps
     sin0 = float(np.sin(np.deg2rad(cfg.straight_angle_deg)))
     off = offsets
@@ -113,7 +120,27 @@ def _solve_globals(P, offsets, cfg: IKConfig):
     lat_r, up_r = pelvis_vectors(rest)
     lat_t, up_t = pelvis_vectors(P)
     R[0] = _align(lat_r, up_r, lat_t, up_t, eps)
+    # Bones are aimed from where their joint actually is (X, the solved positions) at the target
+    # of their child, so that errors do not add up along the chains.
+    X = [None] * skeleton.NUM_JOINTS
+    fit = [_N[n] for n in ("Pelvis", "L_Hip", "R_Hip", "Spine1")]
+    X[0] = sum(P[..., k, :] - (R[0] @ (rest[..., k, :] - rest[..., 0, :])[..., None])[..., 0] for k in fit) / len(fit)
 
+    def place(body: str, parent: str) -> torch.Tensor:
+        X[_N[body]] = X[_N[parent]] + (R[_N[parent]] @ o(body)[..., None])[..., 0]
+        return X[_N[body]]
+
+    if cfg.follow not in ("all", "legs", "none"):
+        raise ValueError(f"config.follow: expected 'all', 'legs' or 'none', got {cfg.follow!r}")
+    legs = {f"{s}_{n}" for s in "LR" for n in ("Hip", "Knee", "Ankle")}
+
+    def aim(body: str, child: str) -> torch.Tensor:
+        if cfg.follow == "all" or (cfg.follow == "legs" and body in legs):
+            return j(child) - X[_N[body]]
+        return j(child) - j(body)
+
+    for n in ("L_Hip", "R_Hip", "Spine1"):
+        place(n, "Pelvis")
     sh_t = j("L_Shoulder") - j("R_Shoulder")
     sh_r = rj("L_Shoulder") - rj("R_Shoulder")
     hip_lat_t = _normalize(lat_t, eps)
@@ -123,33 +150,40 @@ def _solve_globals(P, offsets, cfg: IKConfig):
     for name, child, alpha in (("Spine1", "Spine2", 1.0 / 3.0), ("Spine2", "Spine3", 2.0 / 3.0)):
         side_t = (1 - alpha) * hip_lat_t + alpha * sh_lat_t
         side_r = (1 - alpha) * hip_lat_r + alpha * sh_lat_r
-        R[_N[name]] = _align(o(child), side_r, j(child) - j(name), side_t, eps)
-    R[_N["Spine3"]] = _align(o("Neck"), rj("L_Collar") - rj("R_Collar"), j("Neck") - j("Spine3"),
+        R[_N[name]] = _align(o(child), side_r, aim(name, child), side_t, eps)
+        place(child, name)
+    R[_N["Spine3"]] = _align(o("Neck"), rj("L_Collar") - rj("R_Collar"), aim("Spine3", "Neck"),
                              j("L_Collar") - j("R_Collar"), eps)
     R9 = R[_N["Spine3"]]
-    R[_N["Neck"]] = _align(o("Head"), ey, j("Head") - j("Neck"), R9[..., :, 1], eps)
+    for n in ("Neck", "L_Collar", "R_Collar"):
+        place(n, "Spine3")
+    R[_N["Neck"]] = _align(o("Head"), ey, aim("Neck", "Head"), R9[..., :, 1], eps)
     R[_N["Head"]] = R[_N["Neck"]]
     for s in ("L", "R"):
         collar, shoulder, elbow, wrist = (f"{s}_Collar", f"{s}_Shoulder", f"{s}_Elbow", f"{s}_Wrist")
-        R[_N[collar]] = _align(o(shoulder), ex, j(shoulder) - j(collar), R9[..., :, 0], eps)
+        R[_N[collar]] = _align(o(shoulder), ex, aim(collar, shoulder), R9[..., :, 0], eps)
+        place(shoulder, collar)
         hinge = -ez if s == "L" else ez  # elbow flexion axis at rest (forearm swings to +X)
         inh_t = R[_N[collar]] @ hinge[..., None]
-        side_t = _bend_side(j(elbow) - j(shoulder), j(wrist) - j(elbow), inh_t[..., 0], sin0, False, eps)
+        side_t = _bend_side(aim(shoulder, elbow), j(wrist) - j(elbow), inh_t[..., 0], sin0, False, eps)
         side_r = _bend_side(rj(elbow) - rj(shoulder), rj(wrist) - rj(elbow), hinge, sin0, False, eps)
-        R[_N[shoulder]] = _align(o(elbow), side_r, j(elbow) - j(shoulder), side_t, eps)
-        R[_N[elbow]] = _align(o(wrist), side_r, j(wrist) - j(elbow), (R[_N[shoulder]] @ side_r[..., None])[..., 0], eps)
+        R[_N[shoulder]] = _align(o(elbow), side_r, aim(shoulder, elbow), side_t, eps)
+        place(elbow, shoulder)
+        R[_N[elbow]] = _align(o(wrist), side_r, aim(elbow, wrist), (R[_N[shoulder]] @ side_r[..., None])[..., 0], eps)
         R[_N[wrist]] = R[_N[elbow]]
         R[_N[f"{s}_Hand"]] = R[_N[wrist]]
 
         hip, knee, ankle, foot = (f"{s}_Hip", f"{s}_Knee", f"{s}_Ankle", f"{s}_Foot")
         inh_t = (R[0] @ ey[..., None])[..., 0]
-        side_t = _bend_side(j(knee) - j(hip), j(ankle) - j(knee), inh_t, sin0, True, eps)
+        side_t = _bend_side(aim(hip, knee), j(ankle) - j(knee), inh_t, sin0, True, eps)
         side_r = _bend_side(rj(knee) - rj(hip), rj(ankle) - rj(knee), ey, sin0, True, eps)
-        R[_N[hip]] = _align(o(knee), side_r, j(knee) - j(hip), side_t, eps)
-        R[_N[knee]] = _align(o(ankle), side_r, j(ankle) - j(knee), (R[_N[hip]] @ side_r[..., None])[..., 0], eps)
-        R[_N[ankle]] = _align(o(foot), ey, j(foot) - j(ankle), (R[_N[knee]] @ ey[..., None])[..., 0], eps)
+        R[_N[hip]] = _align(o(knee), side_r, aim(hip, knee), side_t, eps)
+        place(knee, hip)
+        R[_N[knee]] = _align(o(ankle), side_r, aim(knee, ankle), (R[_N[hip]] @ side_r[..., None])[..., 0], eps)
+        place(ankle, knee)
+        R[_N[ankle]] = _align(o(foot), ey, aim(ankle, foot), (R[_N[knee]] @ ey[..., None])[..., 0], eps)
         R[_N[foot]] = R[_N[ankle]]
-    return torch.stack(R, -3)
+    return torch.stack(R, -3), X[0]
 
 
 def quat_continuous_torch(q, dim: int = -3):
@@ -196,7 +230,10 @@ def refine_ik(root_pos, joint_quat, targets, weights, iterations: int, learning_
     if iterations <= 0:
         return root_pos, joint_quat
     K = targets.shape[-2]
-    off = torch.as_tensor(np.array(offsets), dtype=root_pos.dtype, device=root_pos.device)
+    if isinstance(offsets, torch.Tensor):
+        off = offsets.to(dtype=root_pos.dtype, device=root_pos.device)
+    else:
+        off = torch.as_tensor(np.array(offsets, dtype=np.float64), dtype=root_pos.dtype, device=root_pos.device)
     w = torch.as_tensor(weights, dtype=root_pos.dtype, device=root_pos.device)
     d_rot = torch.zeros(joint_quat.shape[:-1] + (3,), dtype=root_pos.dtype, device=root_pos.device,
                         requires_grad=True)
@@ -254,10 +291,9 @@ def ik_from_joints(joints, offsets=skeleton.REST_OFFSETS, config: IKConfig | Non
     if off.shape != (skeleton.NUM_JOINTS, 3):
         raise ValueError(f"offsets: expected shape ({skeleton.NUM_JOINTS}, 3), got {tuple(off.shape)}")
     with torch.no_grad():
-        Rg = _solve_globals(x, off, cfg)
+        Rg, root = _solve_globals(x, off, cfg)
         q = rot.matrix_to_quat(_globals_to_locals(Rg))
         q = quat_continuous_torch(q, dim=-3)
-        root = x[..., 0, :].clone()
     if cfg.iterations > 0:
         w = torch.ones(J22, dtype=x.dtype, device=x.device)
         root, q = refine_ik(root, q, x, w, cfg.iterations, cfg.learning_rate, off)

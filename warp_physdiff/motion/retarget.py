@@ -132,6 +132,9 @@ class RetargetConfig:
     joints (hips, knees, ankles, toes) weigh 1 towards their source positions."""
     smooth_weight: float = 1.0
     """Weight of the squared second time difference of the joint positions."""
+    follow: str = "legs"
+    """:attr:`warp_physdiff.motion.ik.IKConfig.follow`: legs aim at the source's joint positions,
+    the upper body keeps the source's bone directions."""
     ground_percentile: float = 10.0
     """Percentile over frames of the lowest body point that is put at z = 0."""
     chunk_frames: int = 2000
@@ -272,7 +275,7 @@ def retarget(src_pos, src_rot, names, fps: float, rmap: RetargetMap, config: Ret
     pos = src_pos * scale
     tgt, mapped = _targets(pos, np.asarray(src_rot, dtype=np.float64), names, rmap, offsets)
 
-    root, quat = ik_mod.ik_from_joints(tgt, offsets)
+    root, quat = ik_mod.ik_from_joints(tgt, offsets, ik_mod.IKConfig(follow=cfg.follow))
     if cfg.iterations > 0:
         legs = np.zeros(skeleton.HUMANML3D_NUM_JOINTS, dtype=bool)
         legs[[_N[n] for n in _LEG_JOINTS]] = True
