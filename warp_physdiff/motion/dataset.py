@@ -144,14 +144,17 @@ def _stable_int(*parts) -> int:
 def captions_for(content: str, style: str | None, key: str, count: int = 4) -> list[str]:
     """``count`` distinct captions for a (content, style) pair, chosen deterministically by ``key``.
 
-    Raises ``ValueError`` naming the content or style when no phrase is known for it.
+    Labels without phrases in :data:`CONTENT_PHRASES` / :data:`STYLE_PHRASES` (a user's own BVH
+    folder) get plain fallbacks ("a person performs a jump-twist motion", "in a calm style").
     """
-    if content not in CONTENT_PHRASES:
-        raise ValueError(f"content: no caption phrases for {content!r}; add it to CONTENT_PHRASES")
-    if style is not None and style not in STYLE_PHRASES:
-        raise ValueError(f"style: no caption phrases for {style!r}; add it to STYLE_PHRASES")
-    verbs = CONTENT_PHRASES[content]
-    styles = STYLE_PHRASES[style] if style is not None else [""]
+    if not content:
+        raise ValueError("content: expected a non-empty label")
+    plain = content.replace("_", " ")
+    verbs = CONTENT_PHRASES.get(content, [f"performs a {plain} motion", f"does a {plain} movement"])
+    if style is None:
+        styles = [""]
+    else:
+        styles = STYLE_PHRASES.get(style, [f"in a {style.replace('_', ' ')} style"])
     combos = [(s, v, a) for s in SUBJECTS for v in verbs for a in styles]
     order = sorted(range(len(combos)), key=lambda i: _stable_int(key, i))
     out: list[str] = []
@@ -460,8 +463,6 @@ def prepare_corpus(config: CorpusConfig) -> Path:
             items = keep
         if not items:
             raise ValueError("sources: no BVH files or DeepMimic clips found")
-        for it in items:  # fail early on labels without caption phrases
-            captions_for(it.content, it.style, it.id, 1)
         split = split_clips(items, cfg.seed, cfg.deepmimic_held_out)
         (tmp / "motions").mkdir()
         cfg_d = {k: getattr(cfg, k) for k in cfg.__dataclass_fields__}
@@ -484,7 +485,7 @@ def prepare_corpus(config: CorpusConfig) -> Path:
                 errors.append(e)
                 bar.update(1)
         bar.close()
-        shutil.rmtree(src_dir)
+        shutil.rmtree(src_dir, ignore_errors=True)
         rows.sort(key=lambda r: r["id"])
         index = {"version": 1, "fps": cfg.fps,
                  "contents": sorted({r["content"] for r in rows}),

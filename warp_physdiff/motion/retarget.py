@@ -123,14 +123,15 @@ ankle).  Free: Pelvis, Spine1-3; placed from body orientations: toes, head, coll
 class RetargetConfig:
     """Settings of :func:`retarget`."""
 
-    iterations: int = 40
-    """Adam iterations after the analytic IK (0 = analytic only)."""
-    learning_rate: float = 0.01
+    iterations: int = 0
+    """Adam iterations after the analytic IK (0 = analytic only; 40 takes the Bandai-Namco leg
+    error from 12.6 to 7.1 mm at ~45 ms per iteration for 45 frames on one core)."""
+    learning_rate: float = 0.002
     """Adam step on the rotation-vector corrections [rad] and root shift [m]."""
     hold_weight: float = 0.1
     """Weight holding the upper body (and free joints) at the analytic solution; the mapped leg
     joints (hips, knees, ankles, toes) weigh 1 towards their source positions."""
-    smooth_weight: float = 1.0
+    smooth_weight: float = 0.1
     """Weight of the squared second time difference of the joint positions."""
     follow: str = "legs"
     """:attr:`warp_physdiff.motion.ik.IKConfig.follow`: legs aim at the source's joint positions,

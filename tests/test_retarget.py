@@ -1,0 +1,102 @@
+"""Retargeting Bandai-Namco BVH and DeepMimic clips onto SMPL (warp_physdiff.motion.retarget).
+
+Error bounds: measured on the fixtures (see docs/motion.md), with margin.
+"""
+
+import numpy as np
+import pytest
+
+from warp_physdiff.body import skeleton
+from warp_physdiff.motion import bvh, deepmimic as dm, retarget as rt
+from warp_physdiff.motion import rotations as rot
+
+LEGS = ["L_Hip", "R_Hip", "L_Knee", "R_Knee", "L_Ankle", "R_Ankle"]
+
+
+@pytest.fixture(scope="module")
+def bandai(request):
+    from conftest import TEST_DATA
+
+    b = bvh.read_bvh(TEST_DATA / "bandai-namco" / "dataset-2_walk_normal_001_cut.bvh")
+    pos, R = b.world_joints(0.01, "y")
+    return b, pos, R
+
+
+def _check_placed(motion):
+    assert abs(rot.quat_yaw(motion.joint_quat[0, 0])) < 1e-9
+    np.testing.assert_allclose(motion.root_pos[0, :2], 0.0, atol=1e-9)
+    low = rt.lowest_point(motion)
+    assert abs(np.percentile(low, 10.0)) < 1e-9
+    assert low.min() > -0.03
+
+
+def test_bandai_retarget(bandai):
+    b, pos, R = bandai
+    res = rt.retarget(pos, R, b.names, b.fps, rt.BANDAI_MAP)
+    m = res.motion
+    assert m.num_frames == 45 and m.fps == pytest.approx(30.0, rel=1e-5)
+    err = dict(zip(res.mapped, res.joint_error.mean(0)))
+    # measured: legs 6-12 mm, toes 23 mm, upper body 120-200 mm (SMPL's torso is longer)
+    assert max(err[j] for j in LEGS) < 0.02
+    assert max(err["L_Foot"], err["R_Foot"]) < 0.035
+    assert res.joint_error.mean() < 0.11
+    assert 0.9 < res.scale < 1.05
+    _check_placed(m)
+    # walking forward along +X after heading normalisation
+    assert m.root_pos[-1, 0] > 0.3 and abs(m.root_pos[-1, 1]) < 0.2
+
+
+def test_bandai_bone_directions_follow_the_source(bandai):
+    """The upper body keeps the source's bone directions (within a few degrees)."""
+    b, pos, R = bandai
+    res = rt.retarget(pos, R, b.names, b.fps, rt.BANDAI_MAP)
+    # compare before heading normalisation: directions relative to the pelvis frame are invariant,
+    # so compare forearm direction relative to the upper-arm direction (elbow angle)
+    n = {k: i for i, k in enumerate(b.names)}
+    J = res.motion.joints
+    S = {k: i for i, k in enumerate(skeleton.SMPL_JOINT_NAMES)}
+    for side in "LR":
+        a = pos[:, n[f"LowerArm_{side}"]] - pos[:, n[f"UpperArm_{side}"]]
+        c = pos[:, n[f"Hand_{side}"]] - pos[:, n[f"LowerArm_{side}"]]
+        src = np.arccos(np.clip((a * c).sum(-1) / np.linalg.norm(a, axis=-1) / np.linalg.norm(c, axis=-1), -1, 1))
+        a = J[:, S[f"{side}_Elbow"]] - J[:, S[f"{side}_Shoulder"]]
+        c = J[:, S[f"{side}_Wrist"]] - J[:, S[f"{side}_Elbow"]]
+        out = np.arccos(np.clip((a * c).sum(-1) / np.linalg.norm(a, axis=-1) / np.linalg.norm(c, axis=-1), -1, 1))
+        assert np.abs(np.degrees(src - out)).max() < 3.0
+
+
+def test_missing_mapped_joints_are_named(bandai):
+    b, pos, R = bandai
+    names = list(b.names)
+    names[names.index("LowerLeg_L")] = "Knee_L"
+    names[names.index("Head")] = "Skull"
+    with pytest.raises(ValueError, match="LowerLeg_L, Head"):
+        rt.retarget(pos, R, names, b.fps, rt.BANDAI_MAP)
+
+
+def test_nan_source_names_the_frame(bandai):
+    b, pos, R = bandai
+    bad = pos.copy()
+    bad[12, 3, 1] = np.nan
+    with pytest.raises(ValueError, match="src_pos.*frame 12"):
+        rt.retarget(bad, R, b.names, b.fps, rt.BANDAI_MAP)
+
+
+def test_deepmimic_retarget(test_data):
+    ch = dm.read_character(test_data / "deepmimic" / "humanoid3d_character.txt")
+    clip = dm.read_clip(test_data / "deepmimic" / "humanoid3d_walk.txt", ch).resampled(30.0)
+    pos, R = clip.world_joints()
+    res = rt.retarget(pos, R, ch.names, 30.0, rt.DEEPMIMIC_MAP)
+    err = dict(zip(res.mapped, res.joint_error.mean(0)))
+    # measured: hips 16 mm (wider DeepMimic pelvis), knees and ankles <= 25 mm
+    assert max(err[j] for j in LEGS) < 0.035
+    assert res.joint_error.mean() < 0.1
+    _check_placed(res.motion)
+
+
+def test_optimiser_pulls_the_legs_closer(bandai):
+    b, pos, R = bandai
+    r1 = rt.retarget(pos[:20], R[:20], b.names, b.fps, rt.BANDAI_MAP, rt.RetargetConfig(iterations=30))
+    e0 = rt.retarget(pos[:20], R[:20], b.names, b.fps, rt.BANDAI_MAP).joint_error
+    e1 = r1.joint_error
+    assert e1[:, :8].mean() < 0.8 * e0[:, :8].mean()  # measured (45 frames, 40 its): 12.6 -> 7.1 mm
