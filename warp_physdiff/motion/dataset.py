@@ -369,7 +369,8 @@ def _convert(args) -> tuple[list[dict], dict]:
                      "motion": f"motions/{mid}.npz"})
     err = {"source": rt.BANDAI_MAP.name if item.kind == "bvh" else rt.DEEPMIMIC_MAP.name,
            "joints": res.mapped, "sum": res.joint_error.sum(0).tolist(), "frames": int(res.joint_error.shape[0]),
-           "max": res.joint_error.max(0).tolist()}
+           "max": res.joint_error.max(0).tolist(), "bones": res.bones,
+           "bone_sum": res.bone_angle_error.sum(0).tolist(), "bone_max": res.bone_angle_error.max(0).tolist()}
     return rows, err
 
 
@@ -412,8 +413,12 @@ def _stats_table(clips: list[dict], fps: float, errors: list[dict]) -> str:
     by_src: dict[str, dict] = {}
     for e in errors:
         d = by_src.setdefault(e["source"], {"joints": e["joints"], "sum": np.zeros(len(e["joints"])), "frames": 0,
-                                             "max": np.zeros(len(e["joints"]))})
+                                             "max": np.zeros(len(e["joints"])), "bones": e["bones"],
+                                             "bone_sum": np.zeros(len(e["bones"])),
+                                             "bone_max": np.zeros(len(e["bones"]))})
         d["sum"] += np.asarray(e["sum"])
+        d["bone_sum"] += np.asarray(e["bone_sum"])
+        d["bone_max"] = np.maximum(d["bone_max"], e["bone_max"])
         d["frames"] += e["frames"]
         d["max"] = np.maximum(d["max"], e["max"])
     lines += ["## Retargeting error", "",
@@ -429,6 +434,14 @@ def _stats_table(clips: list[dict], fps: float, errors: list[dict]) -> str:
             lines.append(f"| {j} | {m:.1f} | {x:.1f} |")
         lines.append(f"| **all mapped** | {float(d['sum'].sum() / max(d['frames'], 1) / len(d['joints']) * 1e3):.1f} | "
                      f"{float(d['max'].max() * 1e3):.1f} |")
+        lines.append("")
+        lines.append("Angle between each SMPL bone and its source bone (independent of proportions), degrees:")
+        lines.append("")
+        lines.append("| bone | mean | max |")
+        lines.append("|---|---|---|")
+        bmean = np.degrees(d["bone_sum"] / max(d["frames"], 1))
+        for bname, m, x in zip(d["bones"], bmean, np.degrees(d["bone_max"])):
+            lines.append(f"| {bname} | {m:.2f} | {x:.2f} |")
         lines.append("")
     return "\n".join(lines)
 

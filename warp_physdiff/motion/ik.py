@@ -49,7 +49,8 @@ class IKConfig:
     """Which chains aim each bone from the joint's solved position (so that errors do not add up
     along the chain and joints land near their targets): ``"all"``, ``"legs"`` or ``"none"``.
     The others aim from the parent's target, keeping every bone's direction (retargeting between
-    differently proportioned skeletons)."""
+    differently proportioned skeletons); ``"legs"`` follows positions for thighs and shins only
+    (the foot keeps its direction, so a flat foot stays flat)."""
     straight_angle_deg: float = 25.0
     """Knee/elbow bend below which the twist blends towards the parent's axis [deg]."""
     eps: float = 1e-8
@@ -132,7 +133,7 @@ def _solve_globals(P, offsets, cfg: IKConfig):
 
     if cfg.follow not in ("all", "legs", "none"):
         raise ValueError(f"config.follow: expected 'all', 'legs' or 'none', got {cfg.follow!r}")
-    legs = {f"{s}_{n}" for s in "LR" for n in ("Hip", "Knee", "Ankle")}
+    legs = {f"{s}_{n}" for s in "LR" for n in ("Hip", "Knee")}  # the foot keeps its direction
 
     def aim(body: str, child: str) -> torch.Tensor:
         if cfg.follow == "all" or (cfg.follow == "legs" and body in legs):

@@ -151,12 +151,17 @@ class RetargetResult:
         joint_error: (T, K) distance [m] of each mapped SMPL joint from its scaled source joint.
         mapped: names of the K mapped SMPL joints, in the columns' order.
         scale: the scale applied to the source.
+        bone_angle_error: (T, B) angle [rad] between each SMPL bone whose two joints are mapped
+            and the source bone between their twins (independent of the skeletons' proportions).
+        bones: names ``"parent-child"`` of the B bones.
     """
 
     motion: Motion
     joint_error: np.ndarray
     mapped: list[str]
     scale: float
+    bone_angle_error: np.ndarray = field(default_factory=lambda: np.zeros((0, 0)))
+    bones: list[str] = field(default_factory=list)
 
 
 def smpl_leg_length(offsets=skeleton.REST_OFFSETS) -> float:
@@ -296,7 +301,17 @@ def retarget(src_pos, src_rot, names, fps: float, rmap: RetargetMap, config: Ret
             out_q[s:min(T, s + step)] = q_t.numpy()[s - lo:s - lo + min(T, s + step) - s]
         root, quat = out_r, rot.quat_continuous(out_q)
     motion = Motion(fps, root, quat, offsets, name, dict(meta or {}))
-    err = np.linalg.norm(motion.joints[:, :skeleton.HUMANML3D_NUM_JOINTS][:, mapped] - tgt[:, mapped], axis=-1)
+    J = motion.joints[:, :skeleton.HUMANML3D_NUM_JOINTS]
+    err = np.linalg.norm(J[:, mapped] - tgt[:, mapped], axis=-1)
+    bones = [(skeleton.SMPL_PARENTS[c], c) for c in range(1, skeleton.HUMANML3D_NUM_JOINTS)
+             if mapped[c] and mapped[skeleton.SMPL_PARENTS[c]]]
+    angles = []
+    for p, c in bones:
+        a, b = J[:, c] - J[:, p], tgt[:, c] - tgt[:, p]
+        cos = (a * b).sum(-1) / (np.linalg.norm(a, axis=-1) * np.linalg.norm(b, axis=-1)).clip(1e-12)
+        angles.append(np.arccos(np.clip(cos, -1.0, 1.0)))
+    bone_err = np.stack(angles, -1) if angles else np.zeros((J.shape[0], 0))
+    bone_names = [f"{skeleton.SMPL_JOINT_NAMES[p]}-{skeleton.SMPL_JOINT_NAMES[c]}" for p, c in bones]
     motion = ops.normalize_heading(motion)
     low = lowest_point(motion)
     dz = -float(np.percentile(low, cfg.ground_percentile))
@@ -304,4 +319,4 @@ def retarget(src_pos, src_rot, names, fps: float, rmap: RetargetMap, config: Ret
     root2[:, 2] += dz
     motion = Motion(fps, root2, motion.joint_quat, motion.offsets, name, dict(meta or {}))
     mapped_names = [skeleton.SMPL_JOINT_NAMES[i] for i in np.nonzero(mapped)[0]]
-    return RetargetResult(motion, err, mapped_names, scale)
+    return RetargetResult(motion, err, mapped_names, scale, bone_err, bone_names)
