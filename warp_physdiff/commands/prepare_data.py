@@ -3,12 +3,18 @@
 from __future__ import annotations
 
 import argparse
+import os
 from pathlib import Path
 
 from ..motion.dataset import CorpusConfig, prepare_corpus
 
 _REPO = Path(__file__).resolve().parents[2]
-_DEFAULT_DATA = _REPO.parent / "shared" / "data"
+
+
+def _default_data() -> Path:
+    """``$WARP_PHYSDIFF_SHARED/data`` if set (as the test suite reads it), else ``../shared/data``."""
+    env = os.environ.get("WARP_PHYSDIFF_SHARED")
+    return (Path(env) if env else _REPO.parent / "shared") / "data"
 
 
 def register(sub) -> None:
@@ -18,7 +24,8 @@ def register(sub) -> None:
                                    "(see docs/motion.md).")
     p.add_argument("--out", required=True, help="output corpus folder (must not exist unless --overwrite)")
     p.add_argument("--bandai", default=None,
-                   help="Bandai-Namco archive (default: ../shared/data/bandai-namco-mocap.tar.xz beside the repo)")
+                   help="Bandai-Namco archive (default: ../shared/data/bandai-namco-mocap.tar.xz beside the repo, "
+                        "or under $WARP_PHYSDIFF_SHARED/data)")
     p.add_argument("--deepmimic", default=None,
                    help="DeepMimic archive (default: ../shared/data/deepmimic-mocap.tar.xz beside the repo)")
     p.add_argument("--bvh-dir", default=None, help="a folder of BVH files on the Bandai-Namco skeleton "
@@ -41,9 +48,9 @@ def run(args: argparse.Namespace) -> int:
     bandai, deepmimic = args.bandai, args.deepmimic
     if args.bvh_dir is None:
         if bandai is None and not args.no_bandai:
-            bandai = str(_DEFAULT_DATA / "bandai-namco-mocap.tar.xz")
+            bandai = str(_default_data() / "bandai-namco-mocap.tar.xz")
         if deepmimic is None and not args.no_deepmimic:
-            deepmimic = str(_DEFAULT_DATA / "deepmimic-mocap.tar.xz")
+            deepmimic = str(_default_data() / "deepmimic-mocap.tar.xz")
     cfg = CorpusConfig(out=args.out, bandai=None if args.no_bandai else bandai,
                        deepmimic=None if args.no_deepmimic else deepmimic, bvh_dir=args.bvh_dir, fps=args.fps,
                        mirror=not args.no_mirror, ik_iterations=args.ik_iterations, workers=args.workers,

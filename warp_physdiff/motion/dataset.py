@@ -57,8 +57,10 @@ CONTENT_PHRASES: dict[str, list[str]] = {
     "run": ["runs forward", "runs ahead", "jogs quickly forward"],
     "dash": ["dashes forward", "sprints ahead", "makes a quick dash forward"],
     "walk-back": ["walks backward", "steps backwards", "walks back"],
-    "walk-left": ["walks to the left", "steps sideways to the left", "moves to the left"],
-    "walk-right": ["walks to the right", "steps sideways to the right", "moves to the right"],
+    # Bandai-Namco's walk-left / walk-right clips walk forward towards the stage's left / right;
+    # with the first frame turned to face +X they are forward walks
+    "walk-left": ["walks forward", "walks straight ahead", "walks forward at a steady pace"],
+    "walk-right": ["walks forward", "walks straight ahead", "walks forward at a steady pace"],
     "bow": ["bows", "takes a bow", "bends forward in a bow"],
     "bye": ["waves goodbye", "says goodbye with a wave", "waves a hand to say bye"],
     "guide": ["gestures to guide someone the way", "points the way", "shows someone the direction"],
