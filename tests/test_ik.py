@@ -121,3 +121,13 @@ def test_ik_motion_and_validation():
     bad[3, 4, 0] = np.inf
     with pytest.raises(ValueError, match="frame 3"):
         ik.ik_from_joints(bad)
+
+
+def test_degenerate_and_wild_inputs_stay_finite():
+    """A denoiser's x0 can be anything: collapsed joints or random points still give unit rotations."""
+    for x in (np.zeros((3, 22, 3)), np.random.default_rng(8).normal(size=(50, 22, 3))):
+        root, q = ik.ik_from_joints(x)
+        assert np.isfinite(root).all() and np.isfinite(q).all()
+        np.testing.assert_allclose(np.linalg.norm(q, axis=-1), 1.0, atol=1e-9)
+    r32, q32 = ik.ik_from_joints(torch.zeros(2, 5, 22, 3))
+    assert torch.isfinite(q32).all()
