@@ -196,6 +196,35 @@ def quat_continuous_torch(q, dim: int = -3):
     return (qm * sign).movedim(0, dim)
 
 
+def _levels(parents):
+    depth = []
+    for i, p in enumerate(parents):
+        depth.append(0 if p < 0 else depth[p] + 1)
+    levels = [[j for j in range(len(parents)) if depth[j] == d] for d in range(max(depth) + 1)]
+    within = {j: k for lv in levels for k, j in enumerate(lv)}
+    parent_idx = [[within[parents[j]] for j in lv] for lv in levels[1:]]
+    order = [j for lv in levels for j in lv]
+    return levels, parent_idx, np.argsort(order)
+
+
+_LEVELS, _LEVEL_PARENTS, _LEVEL_PERM = _levels(skeleton.SMPL_PARENTS)
+
+
+def forward_kinematics_levels(root_pos, joint_quat, offsets):
+    """SMPL forward kinematics (torch) one tree level at a time (9 steps instead of 24 joints).
+
+    Same result as :func:`warp_physdiff.motion.motion.forward_kinematics` for the SMPL tree;
+    used by the optimiser, where it keeps the autograd graph small. Returns joints (..., 24, 3).
+    """
+    glob = [joint_quat[..., :1, :]]
+    pos = [root_pos[..., None, :]]
+    for lv, pidx in zip(_LEVELS[1:], _LEVEL_PARENTS):
+        gp = glob[-1][..., pidx, :]
+        pos.append(pos[-1][..., pidx, :] + rot.quat_rotate(gp, offsets[lv].expand(gp.shape[:-1] + (3,))))
+        glob.append(rot.quat_mul(gp, joint_quat[..., lv, :]))
+    return torch.cat(pos, -2)[..., _LEVEL_PERM, :]
+
+
 def _rotvec_to_quat_smooth(r):
     """Exp map (..., 3) -> (..., 4) with a finite gradient at zero (for the optimiser)."""
     angle = ((r * r).sum(-1, keepdim=True) + 1e-12).sqrt()
@@ -245,7 +274,7 @@ def refine_ik(root_pos, joint_quat, targets, weights, iterations: int, learning_
     for _ in range(iterations):
         opt.zero_grad()
         q = rot.quat_mul(base_q, _rotvec_to_quat_smooth(d_rot))
-        pos, _ = forward_kinematics(base_p + d_pos, q, off)
+        pos = forward_kinematics_levels(base_p + d_pos, q, off)
         err = ((pos[..., :K, :] - targets) ** 2).sum(-1)
         loss = (err * w).sum(-1).mean()
         if smooth_weight > 0 and pos.shape[-3] > 2:
