@@ -131,3 +131,11 @@ def test_degenerate_and_wild_inputs_stay_finite():
         np.testing.assert_allclose(np.linalg.norm(q, axis=-1), 1.0, atol=1e-9)
     r32, q32 = ik.ik_from_joints(torch.zeros(2, 5, 22, 3))
     assert torch.isfinite(q32).all()
+
+
+def test_level_forward_kinematics_matches_the_reference():
+    root, q = _natural_pose_motion(T=7, seed=9)
+    ref, _ = forward_kinematics(root, q)
+    off = torch.as_tensor(np.array(skeleton.REST_OFFSETS))
+    got = ik.forward_kinematics_levels(torch.as_tensor(root), torch.as_tensor(q), off)
+    np.testing.assert_allclose(got.numpy(), ref, atol=1e-12)

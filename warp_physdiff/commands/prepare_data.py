@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import argparse
 import os
+import signal
 from pathlib import Path
 
 from ..motion.dataset import CorpusConfig, prepare_corpus
@@ -44,6 +45,10 @@ def register(sub) -> None:
     p.set_defaults(func=run)
 
 
+def _raise_exit(signum, frame):
+    raise SystemExit(128 + signum)
+
+
 def run(args: argparse.Namespace) -> int:
     bandai, deepmimic = args.bandai, args.deepmimic
     if args.bvh_dir is None:
@@ -55,7 +60,12 @@ def run(args: argparse.Namespace) -> int:
                        deepmimic=None if args.no_deepmimic else deepmimic, bvh_dir=args.bvh_dir, fps=args.fps,
                        mirror=not args.no_mirror, ik_iterations=args.ik_iterations, workers=args.workers,
                        limit=args.limit, seed=args.seed, overwrite=args.overwrite, progress=not args.no_progress)
-    out = prepare_corpus(cfg)
+    # a terminated build (SIGTERM) unwinds like an error, so its temporary folder is removed
+    previous = signal.signal(signal.SIGTERM, _raise_exit)
+    try:
+        out = prepare_corpus(cfg)
+    finally:
+        signal.signal(signal.SIGTERM, previous)
     print((out / "stats.md").read_text().split("## split x source")[0].strip())
     print(f"wrote {out}")
     # ------------------------------------------------------------------------------------------

@@ -30,6 +30,7 @@ import shutil
 import tarfile
 import tempfile
 import time
+from concurrent.futures import ProcessPoolExecutor, as_completed
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -487,12 +488,21 @@ def prepare_corpus(config: CorpusConfig) -> Path:
         errors: list[dict] = []
         bar = tqdm(total=len(jobs), desc="prepare-data", unit="clip", disable=not cfg.progress)
         if workers > 1:
+            # a worker that dies (killed, out of memory) raises BrokenProcessPool here instead of
+            # leaving the build waiting forever
             ctx = mp.get_context("spawn")
-            with ctx.Pool(min(workers, len(jobs))) as pool:
-                for r, e in pool.imap_unordered(_convert, jobs, chunksize=4):
-                    rows += r
-                    errors.append(e)
-                    bar.update(1)
+            with ProcessPoolExecutor(min(workers, len(jobs)), mp_context=ctx) as pool:
+                futures = [pool.submit(_convert, job) for job in jobs]
+                try:
+                    for fut in as_completed(futures):
+                        r, e = fut.result()
+                        rows += r
+                        errors.append(e)
+                        bar.update(1)
+                except BaseException:
+                    for f in futures:
+                        f.cancel()
+                    raise
         else:
             for job in jobs:
                 r, e = _convert(job)

@@ -6,10 +6,11 @@ mostly analytic, so it is fast enough to run inside the diffusion sampling loop:
 
 * every body's world orientation is a two-vector (TRIAD) frame: its bone to its child gives the
   primary direction (aimed from the joint's solved position at the child's target, so errors do
-  not add up along a chain; :attr:`IKConfig.follow`), and a side vector fixes the twist about it (pelvis: the hip line; spine: the
-  hip line blended with the shoulder line, 1/3 and 2/3 up the spine; chest: the collar line;
-  thighs and upper arms: the knee / elbow bend plane, falling back to the parent's axis when the
-  limb is nearly straight; shins, forearms, feet, neck and collars: the parent's axis);
+  not add up along a chain; :attr:`IKConfig.follow`), and a side vector fixes the twist about
+  it (pelvis: the hip line; spine: the hip line blended with the shoulder line, 1/3 and 2/3 up
+  the spine; chest: the collar line; thighs and upper arms: the knee / elbow bend plane, falling
+  back to the parent's axis when the limb is nearly straight; shins, forearms, feet, neck and
+  collars: the parent's axis);
 * leaf bodies (head, toes, wrists, hands) take their parent's orientation (no twist of their own);
 * optionally a few gradient iterations (:class:`IKConfig`) polish the joint positions.
 
@@ -31,7 +32,8 @@ from ..body import skeleton
 from . import rotations as rot
 from .motion import Motion, forward_kinematics
 
-__all__ = ["IKConfig", "ik_from_joints", "ik_motion", "refine_ik", "quat_continuous_torch"]
+__all__ = ["IKConfig", "ik_from_joints", "ik_motion", "refine_ik", "quat_continuous_torch",
+           "forward_kinematics_levels"]
 
 J22 = skeleton.HUMANML3D_NUM_JOINTS
 _N = {n: i for i, n in enumerate(skeleton.SMPL_JOINT_NAMES)}
