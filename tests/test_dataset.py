@@ -122,3 +122,18 @@ def test_cli_prepare_data(sources, tmp_path, capsys):
     assert len(index["clips"]) == 3  # 2 of dataset-2, 1 of dataset-1
     assert "| **all** | 3 |" in capsys.readouterr().out
     assert cli.main(["prepare-data", "--out", str(tmp_path / "c"), "--bvh-dir", str(bvh_dir)]) == 2
+
+
+@pytest.mark.slow
+def test_worker_processes_give_the_same_corpus(sources, tmp_path):
+    bvh_dir, _ = sources
+    outs = []
+    for w in (1, 2):
+        out = ds.prepare_corpus(ds.CorpusConfig(out=str(tmp_path / f"c{w}"), bvh_dir=str(bvh_dir), workers=w,
+                                                limit=2, progress=False))
+        outs.append(out)
+    a, b = (ds.load_index(o) for o in outs)
+    assert a == b
+    for c in a["clips"]:
+        np.testing.assert_array_equal(Motion.load(outs[0] / c["motion"]).joint_quat,
+                                      Motion.load(outs[1] / c["motion"]).joint_quat)
