@@ -31,12 +31,11 @@ import tarfile
 import tempfile
 import time
 from concurrent.futures import ProcessPoolExecutor, as_completed
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
 
-from ..body import skeleton
 from . import ops
 
 __all__ = [
@@ -184,7 +183,6 @@ class ClipSource:
         style: style label or None.
         take: take number or name (for the split).
         character: DeepMimic character file (DeepMimic only).
-        loop: DeepMimic ``"Loop": "wrap"`` (filled in by the reader).
     """
 
     id: str

@@ -30,7 +30,7 @@ import torch
 
 from ..body import skeleton
 from . import rotations as rot
-from .motion import Motion, forward_kinematics
+from .motion import Motion
 
 __all__ = ["IKConfig", "ik_from_joints", "ik_motion", "refine_ik", "quat_continuous_torch",
            "forward_kinematics_levels"]

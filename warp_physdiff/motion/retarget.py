@@ -36,7 +36,7 @@ from ..body.geometry import GeomType, default_geoms
 from . import ik as ik_mod
 from . import ops
 from . import rotations as rot
-from .motion import Motion
+from .motion import Motion, check_finite
 
 __all__ = [
     "RetargetMap",
@@ -268,8 +268,6 @@ def retarget(src_pos, src_rot, names, fps: float, rmap: RetargetMap, config: Ret
     src_pos = np.asarray(src_pos, dtype=np.float64)
     if src_pos.ndim != 3 or src_pos.shape[1:] != (len(names), 3):
         raise ValueError(f"src_pos: expected shape (T, {len(names)}, 3), got {src_pos.shape}")
-    from .motion import check_finite
-
     check_finite("src_pos", src_pos)
     idx = {n: i for i, n in enumerate(names)}
     h, k, a = (idx[n] for n in rmap.leg)
