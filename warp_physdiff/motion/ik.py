@@ -55,6 +55,11 @@ class IKConfig:
     (the foot keeps its direction, so a flat foot stays flat)."""
     straight_angle_deg: float = 25.0
     """Knee/elbow bend below which the twist blends towards the parent's axis [deg]."""
+    twist_smooth_frames: float = 4.0
+    """Width (Gaussian sigma, frames) over which the twist of a straight thigh / upper arm is
+    taken from nearby frames where the limb is bent (0 = no use of neighbouring frames)."""
+    twist_prior: float = 0.02
+    """Weight of the parent-carried twist against that of nearby bent frames."""
     eps: float = 1e-8
     """Guard against zero-length vectors [m]."""
 
@@ -84,16 +89,59 @@ def _align(a0, b0, a, b, eps):
     return F @ F0.transpose(-1, -2)
 
 
-def _bend_side(upper, lower, inherited, sin0, flip, eps):
-    """Side vector of a two-bone limb: the bend normal, blended towards ``inherited`` when straight."""
+def _swing_carry(u, v, b, eps):
+    """Carry ``b`` (..., 3) by the smallest rotation taking direction ``u`` to direction ``v``.
+
+    Continuous everywhere except for ``v`` opposite to ``u`` (a limb pointing straight back along
+    its rest direction in its parent's frame)."""
+    u = _normalize(u, eps)
+    v = _normalize(v, eps)
+    q = torch.cat([1.0 + (u * v).sum(-1, keepdim=True), torch.cross(u, v, dim=-1)], -1)
+    return rot.quat_rotate(rot.quat_normalize(q, eps), b)
+
+
+def _time_smooth(x, sigma):
+    """Gaussian smoothing of x (..., T, C) along the time axis -2, edges replicated."""
+    if sigma <= 0 or x.shape[-2] < 2:
+        return x
+    r = int(np.ceil(3.0 * sigma))
+    k = torch.exp(-0.5 * (torch.arange(-r, r + 1, dtype=x.dtype, device=x.device) / sigma) ** 2)
+    k = k / k.sum()
+    lead, (T, C) = x.shape[:-2], x.shape[-2:]
+    y = x.reshape(-1, T, C).transpose(1, 2).reshape(-1, 1, T)
+    y = torch.nn.functional.pad(y, (r, r), mode="replicate")
+    y = torch.nn.functional.conv1d(y, k.view(1, 1, -1))
+    return y.reshape(-1, C, T).transpose(1, 2).reshape(*lead, T, C)
+
+
+def _bend_side(aim, upper, lower, inherited, sin0, eps, sigma=0.0, prior=0.02):
+    """Side vector (..., T, 3) of a two-bone limb (thigh + shin, upper arm + forearm).
+
+    ``aim`` is the solved upper bone's direction, ``upper`` and ``lower`` the target's two bones.
+    Where the limb is bent by more than asin(``sin0``) it is the target's bend normal (the twist
+    puts the knee / elbow hinge in the bend plane).  Where it is straighter, the twist is undefined: it is
+    taken from the bent frames nearby in time (a Gaussian of ``sigma`` frames over the twist angle
+    about the bone, relative to ``inherited``), falling back to ``inherited`` (weight ``prior``)
+    far from any bent frame, so the twist does not jump when a limb straightens quickly.
+    """
+    a = _normalize(aim, eps)
+    e1 = inherited - (inherited * a).sum(-1, keepdim=True) * a
+    e1 = _normalize(e1, eps)
+    e2 = torch.cross(a, e1, dim=-1)
     n = torch.cross(upper, lower, dim=-1)
     scale = (upper.norm(dim=-1, keepdim=True) * lower.norm(dim=-1, keepdim=True)).clamp_min(eps)
     m = n / scale  # |m| = sin(bend)
-    if flip:  # a knee bent the "wrong" way is hyperextended, not twisted by 180 degrees
-        m = torch.where((m * inherited).sum(-1, keepdim=True) < 0, -m, m)
-    s = m.norm(dim=-1, keepdim=True)
-    w = (s / sin0).clamp(0.0, 1.0)
-    return w * m / s.clamp_min(eps) + (1.0 - w) * inherited
+    w = (m.norm(dim=-1, keepdim=True) / sin0).clamp(0.0, 1.0)
+    mh = _normalize(m - (m * a).sum(-1, keepdim=True) * a, eps)
+    u = torch.cat([(mh * e1).sum(-1, keepdim=True), (mh * e2).sum(-1, keepdim=True)], -1)  # twist angle
+    if sigma > 0 and u.shape[-2] > 1:
+        fill = _time_smooth(w * u, sigma)
+        fill = fill + prior * torch.cat([torch.ones_like(w), torch.zeros_like(w)], -1)
+    else:
+        fill = torch.cat([torch.ones_like(w), torch.zeros_like(w)], -1)
+    fill = fill / fill.norm(dim=-1, keepdim=True).clamp_min(eps)
+    uf = w * u + (1.0 - w) * fill
+    return uf[..., :1] * e1 + uf[..., 1:] * e2
 
 
 def _solve_globals(P, offsets, cfg: IKConfig):
@@ -101,6 +149,7 @@ def _solve_globals(P, offsets, cfg: IKConfig):
     joint positions P (..., 22, 3)."""
     eps = cfg.eps
     sin0 = float(np.sin(np.deg2rad(cfg.straight_angle_deg)))
+    sigma = float(cfg.twist_smooth_frames)
     off = offsets
     ex = torch.tensor([1.0, 0.0, 0.0], dtype=P.dtype, device=P.device).expand(P.shape[:-2] + (3,))
     ey = torch.tensor([0.0, 1.0, 0.0], dtype=P.dtype, device=P.device).expand(P.shape[:-2] + (3,))
@@ -167,9 +216,13 @@ def _solve_globals(P, offsets, cfg: IKConfig):
         R[_N[collar]] = _align(o(shoulder), ex, aim(collar, shoulder), R9[..., :, 0], eps)
         place(shoulder, collar)
         hinge = -ez if s == "L" else ez  # elbow flexion axis at rest (forearm swings to +X)
-        inh_t = R[_N[collar]] @ hinge[..., None]
-        side_t = _bend_side(aim(shoulder, elbow), j(wrist) - j(elbow), inh_t[..., 0], sin0, False, eps)
-        side_r = _bend_side(rj(elbow) - rj(shoulder), rj(wrist) - rj(elbow), hinge, sin0, False, eps)
+        # the straight-arm twist: the collar's hinge axis carried along by the arm's swing
+        inh_t = _swing_carry((R[_N[collar]] @ o(elbow)[..., None])[..., 0], aim(shoulder, elbow),
+                             (R[_N[collar]] @ hinge[..., None])[..., 0], eps)
+        side_t = _bend_side(aim(shoulder, elbow), j(elbow) - j(shoulder), j(wrist) - j(elbow), inh_t, sin0, eps,
+                            sigma, cfg.twist_prior)
+        side_r = _bend_side(rj(elbow) - rj(shoulder), rj(elbow) - rj(shoulder), rj(wrist) - rj(elbow), hinge,
+                            sin0, eps)
         R[_N[shoulder]] = _align(o(elbow), side_r, aim(shoulder, elbow), side_t, eps)
         place(elbow, shoulder)
         R[_N[elbow]] = _align(o(wrist), side_r, aim(elbow, wrist), (R[_N[shoulder]] @ side_r[..., None])[..., 0], eps)
@@ -177,9 +230,10 @@ def _solve_globals(P, offsets, cfg: IKConfig):
         R[_N[f"{s}_Hand"]] = R[_N[wrist]]
 
         hip, knee, ankle, foot = (f"{s}_Hip", f"{s}_Knee", f"{s}_Ankle", f"{s}_Foot")
-        inh_t = (R[0] @ ey[..., None])[..., 0]
-        side_t = _bend_side(aim(hip, knee), j(ankle) - j(knee), inh_t, sin0, True, eps)
-        side_r = _bend_side(rj(knee) - rj(hip), rj(ankle) - rj(knee), ey, sin0, True, eps)
+        inh_t = _swing_carry((R[0] @ o(knee)[..., None])[..., 0], aim(hip, knee), (R[0] @ ey[..., None])[..., 0], eps)
+        side_t = _bend_side(aim(hip, knee), j(knee) - j(hip), j(ankle) - j(knee), inh_t, sin0, eps, sigma,
+                            cfg.twist_prior)
+        side_r = _bend_side(rj(knee) - rj(hip), rj(knee) - rj(hip), rj(ankle) - rj(knee), ey, sin0, eps)
         R[_N[hip]] = _align(o(knee), side_r, aim(hip, knee), side_t, eps)
         place(knee, hip)
         R[_N[knee]] = _align(o(ankle), side_r, aim(knee, ankle), (R[_N[hip]] @ side_r[..., None])[..., 0], eps)
