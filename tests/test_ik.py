@@ -139,3 +139,24 @@ def test_level_forward_kinematics_matches_the_reference():
     off = torch.as_tensor(np.array(skeleton.REST_OFFSETS))
     got = ik.forward_kinematics_levels(torch.as_tensor(root), torch.as_tensor(q), off)
     np.testing.assert_allclose(got.numpy(), ref, atol=1e-12)
+
+
+def test_twist_does_not_jump_when_an_elbow_straightens():
+    """An arm with a twisted shoulder, elbow bent 90 degrees, then straight from one frame to the
+    next: the upper arm's twist is held from the bent frames instead of jumping to the parent's."""
+    T = 30
+    q = rot.quat_identity((T, 24))
+    q[:, N["L_Shoulder"]] = rot.quat_from_rotvec(np.array([0.2, 1.0, -1.1]))  # arm down-forward, twisted
+    bend = np.where(np.arange(T) < 14, np.pi / 2, 0.0)
+    q[:, N["L_Elbow"]] = rot.quat_from_axis_angle(np.array([0.0, 0.0, -1.0]), bend)
+    P, _ = forward_kinematics(np.zeros((T, 3)), q)
+    jumps = {}
+    for sigma in (0.0, 4.0):
+        _, q2 = ik.ik_from_joints(P[:, :22], config=ik.IKConfig(twist_smooth_frames=sigma))
+        d = rot.quat_angle(rot.quat_mul(rot.quat_conj(q2[:-1, N["L_Shoulder"]]), q2[1:, N["L_Shoulder"]]))
+        jumps[sigma] = np.degrees(d.max())
+    # measured: 61.9 degrees in one frame without the temporal fill (the twist snaps to the parent's
+    # axis), 9.2 with it (SMPL's rest arm is bent by ~7 degrees, so the straight arm's own bend plane
+    # still counts a little)
+    assert jumps[0.0] > 45.0
+    assert jumps[4.0] < 12.0

@@ -55,10 +55,12 @@ class IKConfig:
     (the foot keeps its direction, so a flat foot stays flat)."""
     straight_angle_deg: float = 25.0
     """Knee/elbow bend below which the twist blends towards the parent's axis [deg]."""
+    straight_min_deg: float = 5.0
+    """Knee/elbow bend below which the bend plane is ignored (its direction is noise) [deg]."""
     twist_smooth_frames: float = 4.0
     """Width (Gaussian sigma, frames) over which the twist of a straight thigh / upper arm is
     taken from nearby frames where the limb is bent (0 = no use of neighbouring frames)."""
-    twist_prior: float = 0.02
+    twist_prior: float = 0.01
     """Weight of the parent-carried twist against that of nearby bent frames."""
     eps: float = 1e-8
     """Guard against zero-length vectors [m]."""
@@ -114,7 +116,7 @@ def _time_smooth(x, sigma):
     return y.reshape(-1, C, T).transpose(1, 2).reshape(*lead, T, C)
 
 
-def _bend_side(aim, upper, lower, inherited, sin0, eps, sigma=0.0, prior=0.02):
+def _bend_side(aim, upper, lower, inherited, sin0, eps, sigma=0.0, prior=0.02, sin_lo=0.0):
     """Side vector (..., T, 3) of a two-bone limb (thigh + shin, upper arm + forearm).
 
     ``aim`` is the solved upper bone's direction, ``upper`` and ``lower`` the target's two bones.
@@ -131,7 +133,8 @@ def _bend_side(aim, upper, lower, inherited, sin0, eps, sigma=0.0, prior=0.02):
     n = torch.cross(upper, lower, dim=-1)
     scale = (upper.norm(dim=-1, keepdim=True) * lower.norm(dim=-1, keepdim=True)).clamp_min(eps)
     m = n / scale  # |m| = sin(bend)
-    w = (m.norm(dim=-1, keepdim=True) / sin0).clamp(0.0, 1.0)
+    # trust in the bend plane: 0 below asin(sin_lo) (its direction is noise there), 1 above asin(sin0)
+    w = ((m.norm(dim=-1, keepdim=True) - sin_lo) / (sin0 - sin_lo)).clamp(0.0, 1.0)
     mh = _normalize(m - (m * a).sum(-1, keepdim=True) * a, eps)
     u = torch.cat([(mh * e1).sum(-1, keepdim=True), (mh * e2).sum(-1, keepdim=True)], -1)  # twist angle
     if sigma > 0 and u.shape[-2] > 1:
@@ -150,6 +153,10 @@ def _solve_globals(P, offsets, cfg: IKConfig):
     eps = cfg.eps
     sin0 = float(np.sin(np.deg2rad(cfg.straight_angle_deg)))
     sigma = float(cfg.twist_smooth_frames)
+    sin_lo = float(np.sin(np.deg2rad(cfg.straight_min_deg)))
+    if not 0.0 <= cfg.straight_min_deg < cfg.straight_angle_deg:
+        raise ValueError("config.straight_min_deg: expected 0 <= straight_min_deg < straight_angle_deg, got "
+                         f"{cfg.straight_min_deg} and {cfg.straight_angle_deg}")
     off = offsets
     ex = torch.tensor([1.0, 0.0, 0.0], dtype=P.dtype, device=P.device).expand(P.shape[:-2] + (3,))
     ey = torch.tensor([0.0, 1.0, 0.0], dtype=P.dtype, device=P.device).expand(P.shape[:-2] + (3,))
@@ -220,9 +227,9 @@ def _solve_globals(P, offsets, cfg: IKConfig):
         inh_t = _swing_carry((R[_N[collar]] @ o(elbow)[..., None])[..., 0], aim(shoulder, elbow),
                              (R[_N[collar]] @ hinge[..., None])[..., 0], eps)
         side_t = _bend_side(aim(shoulder, elbow), j(elbow) - j(shoulder), j(wrist) - j(elbow), inh_t, sin0, eps,
-                            sigma, cfg.twist_prior)
+                            sigma, cfg.twist_prior, sin_lo)
         side_r = _bend_side(rj(elbow) - rj(shoulder), rj(elbow) - rj(shoulder), rj(wrist) - rj(elbow), hinge,
-                            sin0, eps)
+                            sin0, eps, sin_lo=sin_lo)
         R[_N[shoulder]] = _align(o(elbow), side_r, aim(shoulder, elbow), side_t, eps)
         place(elbow, shoulder)
         R[_N[elbow]] = _align(o(wrist), side_r, aim(elbow, wrist), (R[_N[shoulder]] @ side_r[..., None])[..., 0], eps)
@@ -232,8 +239,9 @@ def _solve_globals(P, offsets, cfg: IKConfig):
         hip, knee, ankle, foot = (f"{s}_Hip", f"{s}_Knee", f"{s}_Ankle", f"{s}_Foot")
         inh_t = _swing_carry((R[0] @ o(knee)[..., None])[..., 0], aim(hip, knee), (R[0] @ ey[..., None])[..., 0], eps)
         side_t = _bend_side(aim(hip, knee), j(knee) - j(hip), j(ankle) - j(knee), inh_t, sin0, eps, sigma,
-                            cfg.twist_prior)
-        side_r = _bend_side(rj(knee) - rj(hip), rj(knee) - rj(hip), rj(ankle) - rj(knee), ey, sin0, eps)
+                            cfg.twist_prior, sin_lo)
+        side_r = _bend_side(rj(knee) - rj(hip), rj(knee) - rj(hip), rj(ankle) - rj(knee), ey, sin0, eps,
+                            sin_lo=sin_lo)
         R[_N[hip]] = _align(o(knee), side_r, aim(hip, knee), side_t, eps)
         place(knee, hip)
         R[_N[knee]] = _align(o(ankle), side_r, aim(knee, ankle), (R[_N[hip]] @ side_r[..., None])[..., 0], eps)
