@@ -36,7 +36,7 @@ def test_prepare_corpus(sources, tmp_path):
     out = ds.prepare_corpus(ds.CorpusConfig(out=str(tmp_path / "corpus"), bvh_dir=str(bvh_dir),
                                             deepmimic=str(archive), workers=1, progress=False))
     index = json.loads((out / "index.json").read_text())
-    assert index["version"] == 1 and index["fps"] == 30
+    assert index["version"] == 1 and index["fps"] == 30 and isinstance(index["fps"], int)
     clips = {c["id"]: c for c in index["clips"]}
     assert len(clips) == 10
     assert set(index["contents"]) == {"wave-left-hand", "wave-right-hand", "walk"}

@@ -510,7 +510,8 @@ def prepare_corpus(config: CorpusConfig) -> Path:
         bar.close()
         shutil.rmtree(src_dir, ignore_errors=True)
         rows.sort(key=lambda r: r["id"])
-        index = {"version": 1, "fps": cfg.fps,
+        fps_json = int(cfg.fps) if float(cfg.fps).is_integer() else float(cfg.fps)
+        index = {"version": 1, "fps": fps_json,
                  "contents": sorted({r["content"] for r in rows}),
                  "styles": sorted({r["style"] for r in rows if r["style"] is not None}),
                  "clips": rows}
