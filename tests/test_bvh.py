@@ -109,3 +109,20 @@ def test_malformed_files_name_the_line(edit, line, message):
 def test_missing_file():
     with pytest.raises(FileNotFoundError, match="path"):
         bvh.read_bvh("/nonexistent/file.bvh")
+
+
+@pytest.mark.parametrize("up, units", [("z", 1.0), ("y", 100.0)])
+def test_motion_export_round_trip(tmp_path, up, units):
+    from warp_physdiff.body import skeleton
+    from warp_physdiff.motion import rotations as rot
+    from warp_physdiff.motion.motion import Motion
+
+    rng = np.random.default_rng(0)
+    T = 12
+    m = Motion(30.0, rng.normal(size=(T, 3)), rot.quat_from_rotvec(rng.normal(scale=0.6, size=(T, 24, 3))))
+    b = bvh.motion_to_bvh(m, units_per_metre=units, up=up)
+    c = bvh.read_bvh(bvh.write_bvh(b, tmp_path / "m.bvh"))
+    assert c.names == [skeleton.SMPL_JOINT_NAMES[i] for i in skeleton.DFS_TO_SMPL]
+    assert abs(c.fps - 30.0) < 1e-5
+    pos, _ = c.world_joints(scale=1.0 / units, up=up)
+    np.testing.assert_allclose(pos, m.joints[:, skeleton.DFS_TO_SMPL], atol=2e-5)

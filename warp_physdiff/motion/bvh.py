@@ -19,7 +19,7 @@ from pathlib import Path
 import numpy as np
 from scipy.spatial.transform import Rotation
 
-__all__ = ["Bvh", "read_bvh", "parse_bvh", "write_bvh", "up_axis_matrix"]
+__all__ = ["Bvh", "read_bvh", "parse_bvh", "write_bvh", "up_axis_matrix", "motion_to_bvh"]
 
 _CHANNELS = ("Xposition", "Yposition", "Zposition", "Xrotation", "Yrotation", "Zrotation")
 
@@ -346,3 +346,40 @@ def write_bvh(bvh: Bvh, path: str | os.PathLike) -> Path:
     path.parent.mkdir(parents=True, exist_ok=True)
     path.write_text("\n".join(out) + "\n", encoding="utf-8")
     return path
+
+
+def motion_to_bvh(motion, units_per_metre: float = 1.0, up: str = "z") -> Bvh:
+    """A :class:`~warp_physdiff.motion.motion.Motion` as a BVH on the SMPL skeleton (for animation tools).
+
+    Joints are named as in :data:`warp_physdiff.body.skeleton.SMPL_JOINT_NAMES`, in depth-first
+    order; the pelvis has 6 channels (``Xposition Yposition Zposition Zrotation Yrotation
+    Xrotation``), the others 3 (``Zrotation Yrotation Xrotation``); leaves get an End Site half
+    their own bone's length further on.
+
+    Args:
+        motion: the motion.
+        units_per_metre: file units per metre (100 for centimetres).
+        up: the file's up axis, ``"z"`` (the project's frame) or ``"y"`` (most animation tools;
+            the inverse of :meth:`Bvh.world_joints`'s mapping).
+    """
+    from ..body import skeleton
+
+    if not (np.isfinite(units_per_metre) and units_per_metre > 0):
+        raise ValueError(f"units_per_metre: expected a positive number, got {units_per_metre!r}")
+    P = up_axis_matrix(up)  # file -> Z up
+    order = list(skeleton.DFS_TO_SMPL)
+    names = [skeleton.SMPL_JOINT_NAMES[i] for i in order]
+    parents = list(skeleton.DFS_PARENTS)
+    off_z = np.asarray(motion.offsets)[order]
+    offsets = units_per_metre * off_z @ P  # rows: P^T v
+    children = {k: [c for c, p in enumerate(parents) if p == k] for k in range(len(order))}
+    end_sites = [0.5 * offsets[k] if not children[k] and parents[k] >= 0 else None for k in range(len(order))]
+    rmat = P.T @ np.asarray(Rotation.from_quat(motion.joint_quat[:, order][..., [1, 2, 3, 0]].reshape(-1, 4))
+                            .as_matrix()).reshape(motion.num_frames, len(order), 3, 3) @ P
+    euler = Rotation.from_matrix(rmat.reshape(-1, 3, 3)).as_euler("ZYX", degrees=True)
+    euler = euler.reshape(motion.num_frames, len(order) * 3)
+    root = units_per_metre * motion.root_pos @ P
+    values = np.concatenate([root, euler], 1)
+    channels = [("Xposition", "Yposition", "Zposition", "Zrotation", "Yrotation", "Xrotation")]
+    channels += [("Zrotation", "Yrotation", "Xrotation")] * (len(order) - 1)
+    return Bvh(names, parents, offsets, channels, end_sites, 1.0 / motion.fps, values)
