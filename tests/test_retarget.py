@@ -100,3 +100,11 @@ def test_optimiser_pulls_the_legs_closer(bandai):
     e0 = rt.retarget(pos[:20], R[:20], b.names, b.fps, rt.BANDAI_MAP).joint_error
     e1 = r1.joint_error
     assert e1[:, :8].mean() < 0.8 * e0[:, :8].mean()  # measured (45 frames, 40 its): 12.6 -> 7.1 mm
+
+
+def test_file_helpers(test_data):
+    r = rt.retarget_bvh_file(test_data / "bandai-namco" / "dataset-2_walk_normal_001_cut.bvh", fps=20.0)
+    assert r.motion.fps == 20.0 and r.motion.num_frames == 30  # 44 / 30 s at 20 fps
+    d = rt.retarget_deepmimic_file(test_data / "deepmimic" / "humanoid3d_walk.txt",
+                                   test_data / "deepmimic" / "humanoid3d_character.txt", loop_seconds=3.0)
+    assert d.motion.duration >= 3.0 and d.motion.fps == 30.0

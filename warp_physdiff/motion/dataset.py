@@ -323,28 +323,16 @@ def _convert(args) -> tuple[list[dict], dict]:
     import torch
 
     torch.set_num_threads(1)
-    from . import bvh as bvh_mod
-    from . import deepmimic as dm
     from . import retarget as rt
 
     cfg = CorpusConfig(**cfg_d)
     rcfg = rt.RetargetConfig(iterations=cfg.ik_iterations)
     try:
         if item.kind == "bvh":
-            b = bvh_mod.read_bvh(item.path)
-            pos, R = b.world_joints(cfg.bvh_scale, cfg.bvh_up)
-            res = rt.retarget(pos, R, b.names, b.fps, rt.BANDAI_MAP, rcfg, name=item.id)
-            motion = res.motion
-            if abs(motion.fps - cfg.fps) > 1e-6:
-                motion = ops.resample(motion, cfg.fps)
+            res = rt.retarget_bvh_file(item.path, rt.BANDAI_MAP, cfg.bvh_scale, cfg.bvh_up, cfg.fps, rcfg)
         else:
-            ch = dm.read_character(item.character)
-            clip = dm.read_clip(item.path, ch).resampled(cfg.fps)
-            pos, R = clip.world_joints()
-            res = rt.retarget(pos, R, ch.names, cfg.fps, rt.DEEPMIMIC_MAP, rcfg, name=item.id)
-            motion = res.motion
-            if clip.loop:
-                motion = ops.loop_to_duration(motion, cfg.deepmimic_min_seconds)
+            res = rt.retarget_deepmimic_file(item.path, item.character, cfg.fps, cfg.deepmimic_min_seconds, rcfg)
+        motion = res.motion
     except ValueError as exc:
         raise ValueError(f"{item.path}: {exc}") from None
     rows = []

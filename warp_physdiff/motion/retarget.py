@@ -27,6 +27,7 @@ The per-joint position error over the mapped joints (after scaling) is returned 
 from __future__ import annotations
 
 from dataclasses import dataclass, field
+from pathlib import Path
 
 import numpy as np
 import torch
@@ -47,6 +48,8 @@ __all__ = [
     "retarget",
     "lowest_point",
     "smpl_leg_length",
+    "retarget_bvh_file",
+    "retarget_deepmimic_file",
 ]
 
 _N = {n: i for i, n in enumerate(skeleton.SMPL_JOINT_NAMES)}
@@ -318,3 +321,34 @@ def retarget(src_pos, src_rot, names, fps: float, rmap: RetargetMap, config: Ret
     motion = Motion(fps, root2, motion.joint_quat, motion.offsets, name, dict(meta or {}))
     mapped_names = [skeleton.SMPL_JOINT_NAMES[i] for i in np.nonzero(mapped)[0]]
     return RetargetResult(motion, err, mapped_names, scale, bone_err, bone_names)
+
+
+def retarget_bvh_file(path, rmap: RetargetMap = BANDAI_MAP, scale: float = 0.01, up: str = "y",
+                      fps: float | None = 30.0, config: RetargetConfig | None = None) -> RetargetResult:
+    """Read a BVH file and retarget it onto SMPL (resampled to ``fps``; None keeps the file's rate).
+
+    ``scale`` is metres per file unit (Bandai-Namco: centimetres, 0.01), ``up`` the file's up axis.
+    """
+    from . import bvh as bvh_mod
+
+    b = bvh_mod.read_bvh(path)
+    pos, R = b.world_joints(scale, up)
+    res = retarget(pos, R, b.names, b.fps, rmap, config, name=Path(path).stem)
+    if fps is not None and abs(res.motion.fps - fps) > 1e-6:
+        res.motion = ops.resample(res.motion, fps)
+    return res
+
+
+def retarget_deepmimic_file(path, character_path, fps: float = 30.0, loop_seconds: float = 0.0,
+                            config: RetargetConfig | None = None) -> RetargetResult:
+    """Read a DeepMimic clip (with its character file), resample it to ``fps`` by its frame times
+    and retarget it onto SMPL; a ``"Loop": "wrap"`` clip is looped to at least ``loop_seconds``."""
+    from . import deepmimic as dm
+
+    ch = dm.read_character(character_path)
+    clip = dm.read_clip(path, ch).resampled(fps)
+    pos, R = clip.world_joints()
+    res = retarget(pos, R, ch.names, fps, DEEPMIMIC_MAP, config, name=clip.name)
+    if clip.loop and loop_seconds > 0:
+        res.motion = ops.loop_to_duration(res.motion, loop_seconds)
+    return res
