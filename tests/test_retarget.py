@@ -102,7 +102,7 @@ def test_optimiser_pulls_the_legs_closer(bandai):
     assert e1[:, :8].mean() < 0.8 * e0[:, :8].mean()  # measured (45 frames, 40 its): 12.6 -> 7.1 mm
 
 
-def test_file_helpers(test_data):
+def test_retarget_from_files(test_data):
     r = rt.retarget_bvh_file(test_data / "bandai-namco" / "dataset-2_walk_normal_001_cut.bvh", fps=20.0)
     assert r.motion.fps == 20.0 and r.motion.num_frames == 30  # 44 / 30 s at 20 fps
     d = rt.retarget_deepmimic_file(test_data / "deepmimic" / "humanoid3d_walk.txt",
