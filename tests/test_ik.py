@@ -156,7 +156,7 @@ def test_twist_does_not_jump_when_an_elbow_straightens():
         d = rot.quat_angle(rot.quat_mul(rot.quat_conj(q2[:-1, N["L_Shoulder"]]), q2[1:, N["L_Shoulder"]]))
         jumps[sigma] = np.degrees(d.max())
     # measured: 61.9 degrees in one frame without the temporal fill (the twist snaps to the parent's
-    # axis), 9.2 with it (SMPL's rest arm is bent by ~7 degrees, so the straight arm's own bend plane
+    # axis), 8.2 with it (SMPL's rest arm is bent by ~7 degrees, so the straight arm's own bend plane
     # still counts a little)
     assert jumps[0.0] > 45.0
     assert jumps[4.0] < 12.0
