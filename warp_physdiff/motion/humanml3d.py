@@ -1,0 +1,525 @@
+"""HumanML3D's 263-d motion representation (Guo et al., CVPR 2022), reimplemented and vectorised.
+
+The representation is Y up inside (as in HumanML3D); the project is Z up, X forward. We convert
+at this module's boundary with :func:`warp_physdiff.body.skeleton.zup_to_yup` (our ``(X, Y, Z)``
+becomes ``(x, y, z) = (Y, Z, X)``: our +X forward is HumanML3D's +z, our +Z up its +y, our +Y
+left its +x).
+
+Layout of one feature row (``docs/humanml3d.md`` has the full table), 22 joints in SMPL order:
+
+===========  =====  ==========================================================================
+slice        size   content (frame t, canonical Y-up frame, metres per frame at 20 fps)
+===========  =====  ==========================================================================
+0            1      root angular velocity about y: **minus half** the heading change t -> t+1
+                    [rad] (half the change of the world-to-heading rotation; left turn < 0)
+1:3          2      root linear velocity (x, z) t -> t+1, in the heading frame of t+1 [m/frame]
+3            1      root (pelvis) height above the lowest joint of the clip [m]
+4:67         21x3   joints 1..21 relative to the root in x, z; absolute height y; heading frame
+67:193       21x6   6D local rotations of joints 1..21 (first two matrix columns, Y up)
+193:259      22x3   joint velocities t -> t+1 in the heading frame of t [m/frame]
+259:263      4      foot contacts (L_Ankle, L_Foot, R_Ankle, R_Foot), 1.0 or 0.0
+===========  =====  ==========================================================================
+
+A clip of T frames gives T - 1 rows (the velocities need frame t + 1; the last frame is dropped).
+
+Canonical frame (HumanML3D's ``process_file``): the lowest joint over the whole clip is put at
+height 0, the root's first-frame ground position at the origin, and the first frame turned to
+face +z (the facing direction is ``up x across``, ``across`` the sum of the right-minus-left hip
+and shoulder vectors). The heading of each frame is that facing direction smoothed by a Gaussian
+of 20 frames; the first frame's heading is defined as +z (as HumanML3D's IK does), which makes
+:func:`recover_from_ric` return the canonical joints exactly.
+
+The 6D slice holds the Motion's **true** local joint rotations (SMPL convention: joint j's row
+rotates body j relative to its parent), not HumanML3D's rotations from its own IK of the joint
+positions (which lose bone twist and are stored one joint down the chain). Ours are the
+rotations the simulator's PD targets use, so the features of a simulated motion carry them
+exactly. See ``docs/humanml3d.md``.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+from scipy.ndimage import gaussian_filter1d
+
+from ..body import skeleton
+from . import rotations as rot
+from .motion import Motion, check_finite
+
+try:
+    import torch
+except ImportError:  # pragma: no cover
+    torch = None
+
+__all__ = [
+    "FEATURE_DIM",
+    "NUM_JOINTS",
+    "FEATURE_SLICES",
+    "FOOT_CONTACT_JOINTS",
+    "FeatureConfig",
+    "Canonical",
+    "joints_to_features",
+    "motion_to_features",
+    "recover_root_rot_pos",
+    "recover_from_ric",
+    "features_to_joints",
+    "FeatureStats",
+    "compute_stats",
+    "resample_motion",
+    "build_corpus_features",
+]
+
+NUM_JOINTS = skeleton.HUMANML3D_NUM_JOINTS
+"""HumanML3D's 22 joints: SMPL's first 22 (no hands)."""
+
+FEATURE_DIM = 4 + (NUM_JOINTS - 1) * 9 + NUM_JOINTS * 3 + 4
+"""263 = 4 root + 21x3 positions + 21x6 rotations + 22x3 velocities + 4 contacts."""
+
+FEATURE_SLICES: dict[str, slice] = {
+    "root_rot_vel": slice(0, 1),
+    "root_lin_vel": slice(1, 3),
+    "root_height": slice(3, 4),
+    "ric": slice(4, 4 + (NUM_JOINTS - 1) * 3),
+    "rot6d": slice(4 + (NUM_JOINTS - 1) * 3, 4 + (NUM_JOINTS - 1) * 9),
+    "local_vel": slice(4 + (NUM_JOINTS - 1) * 9, 4 + (NUM_JOINTS - 1) * 9 + NUM_JOINTS * 3),
+    "foot_contact": slice(4 + (NUM_JOINTS - 1) * 9 + NUM_JOINTS * 3, FEATURE_DIM),
+}
+"""Named slices of a feature row (see the module docstring)."""
+
+_J = {n: i for i, n in enumerate(skeleton.SMPL_JOINT_NAMES)}
+FOOT_CONTACT_JOINTS = (_J["L_Ankle"], _J["L_Foot"], _J["R_Ankle"], _J["R_Foot"])
+"""SMPL indices of the four contact channels, in feature order (HumanML3D's fid_l then fid_r)."""
+_FACE = (_J["R_Hip"], _J["L_Hip"], _J["R_Shoulder"], _J["L_Shoulder"])
+
+# v_yup = _P @ v_zup  (the matrix of skeleton.zup_to_yup)
+_P = np.array([[0.0, 1.0, 0.0], [0.0, 0.0, 1.0], [1.0, 0.0, 0.0]])
+
+
+@dataclass(frozen=True)
+class FeatureConfig:
+    """How features are made from motions.
+
+    Attributes:
+        fps: frame rate of the features [Hz] (HumanML3D: 20).
+        contact_threshold: a foot joint is in contact from t to t+1 when its squared displacement
+            is below this [m^2 per frame] (HumanML3D's ``feet_thre`` 0.002, i.e. 0.89 m/s at 20 fps).
+        facing_sigma: std of the Gaussian smoothing the facing direction over time [frames].
+    """
+
+    fps: float = 20.0
+    contact_threshold: float = 0.002
+    facing_sigma: float = 20.0
+
+
+@dataclass(frozen=True)
+class Canonical:
+    """How a clip's world joints map to its canonical feature frame.
+
+    ``canonical_yup = R_y(yaw) @ (zup_to_yup(world) - (origin_x, floor, origin_z))``.
+
+    Attributes:
+        floor: world height (Z) of the clip's lowest joint over all frames [m]; on a corpus
+            motion (feet on the ground) this is the sole offset, the height of the lowest joint
+            above the ground.
+        origin: world ground position (X, Y) of the root in the first frame [m], shape (2,).
+        yaw: rotation about the up axis that turned the first frame to face forward [rad].
+    """
+
+    floor: float
+    origin: np.ndarray
+    yaw: float
+
+    def to_world(self, joints_yup: np.ndarray) -> np.ndarray:
+        """Canonical Y-up joints (..., 3) -> world Z-up joints (..., 3) [m] (numpy)."""
+        j = np.asarray(joints_yup, dtype=np.float64)
+        c, s = np.cos(self.yaw), np.sin(self.yaw)
+        # inverse of the rotation about y by yaw
+        x = c * j[..., 0] - s * j[..., 2]
+        z = s * j[..., 0] + c * j[..., 2]
+        y = j[..., 1]
+        back = np.stack([x, y, z], -1) + np.array([self.origin[1], self.floor, self.origin[0]])
+        return skeleton.yup_to_zup(back)
+
+
+def _yrot_quat(angle):
+    """Quaternions (..., 4) of rotations by ``angle`` (...) [rad] about the y axis (numpy)."""
+    angle = np.asarray(angle, dtype=np.float64)
+    z = np.zeros_like(angle)
+    return np.stack([np.cos(0.5 * angle), z, np.sin(0.5 * angle), z], -1)
+
+
+def _yaw_to_face_z(forward):
+    """Angle (...) about y turning horizontal directions ``forward`` (..., 3) to +z."""
+    return -np.arctan2(forward[..., 0], forward[..., 2])
+
+
+def _facing(positions):
+    """HumanML3D's facing direction ``up x across`` of Y-up joints (..., 22, 3), normalised."""
+    r_hip, l_hip, r_sh, l_sh = _FACE
+    across = positions[..., r_hip, :] - positions[..., l_hip, :] + positions[..., r_sh, :] - positions[..., l_sh, :]
+    across = across / np.linalg.norm(across, axis=-1, keepdims=True).clip(1e-9)
+    forward = np.cross(np.array([0.0, 1.0, 0.0]), across)
+    return forward
+
+
+def _check_array(name: str, a: np.ndarray, shape_tail: tuple, form: str) -> np.ndarray:
+    a = np.asarray(a, dtype=np.float64)
+    if a.ndim != len(shape_tail) + 1 or tuple(a.shape[1:]) != shape_tail:
+        raise ValueError(f"{name}: expected shape {form}, got {a.shape}")
+    check_finite(name, a)
+    return a
+
+
+def joints_to_features(joints, local_quat, config: FeatureConfig = FeatureConfig()) -> tuple[np.ndarray, Canonical]:
+    """HumanML3D features of one clip from world joints and local rotations (Z up, our frame).
+
+    The joints must be sampled at ``config.fps`` (the features' velocities are per frame).
+
+    Args:
+        joints: (T, 22 or 24, 3) world joint positions [m], SMPL order, Z up; T >= 2.
+        local_quat: (T, 22 or 24, 4) w-x-y-z local rotations as in :class:`Motion` (row 0, the
+            root's world orientation, is not used: the root enters through its heading only).
+        config: frame rate and thresholds.
+
+    Returns:
+        ``(features (T-1, 263) float64, canonical)``: the rows and the clip's canonical frame.
+    """
+    joints = np.asarray(joints, dtype=np.float64)
+    if joints.ndim != 3 or joints.shape[1] not in (NUM_JOINTS, skeleton.NUM_JOINTS) or joints.shape[2] != 3:
+        raise ValueError(f"joints: expected shape (T, 22 or 24, 3), got {joints.shape}")
+    T = joints.shape[0]
+    if T < 2:
+        raise ValueError(f"joints: expected at least 2 frames, got {T}")
+    local_quat = np.asarray(local_quat, dtype=np.float64)
+    if local_quat.ndim != 3 or local_quat.shape[0] != T or local_quat.shape[1] < NUM_JOINTS or local_quat.shape[2] != 4:
+        raise ValueError(f"local_quat: expected shape ({T}, 22 or 24, 4) to match joints, got {local_quat.shape}")
+    check_finite("joints", joints)
+    check_finite("local_quat", local_quat)
+
+    pos = skeleton.zup_to_yup(joints[:, :NUM_JOINTS]).astype(np.float64)  # (T, 22, 3) Y up
+    # put on the floor, root's first ground position at the origin
+    floor = float(pos[..., 1].min())
+    pos[..., 1] -= floor
+    origin = pos[0, 0] * np.array([1.0, 0.0, 1.0])
+    pos = pos - origin
+    # first frame faces +z
+    fwd0 = _facing(pos[0])
+    yaw0 = float(_yaw_to_face_z(fwd0 / np.linalg.norm(fwd0).clip(1e-9)))
+    q0 = _yrot_quat(yaw0)
+    pos = rot.quat_rotate(q0, pos)
+    global_pos = pos.copy()
+
+    # foot contacts t -> t+1
+    fid = list(FOOT_CONTACT_JOINTS)
+    disp2 = ((global_pos[1:, fid] - global_pos[:-1, fid]) ** 2).sum(-1)  # (T-1, 4)
+    contacts = (disp2 < config.contact_threshold).astype(np.float64)
+
+    # heading per frame: the smoothed facing direction; first frame defined as +z
+    forward = _facing(global_pos)
+    if config.facing_sigma > 0:
+        forward = gaussian_filter1d(forward, config.facing_sigma, axis=0, mode="nearest")
+    forward = forward / np.linalg.norm(forward, axis=-1, keepdims=True).clip(1e-9)
+    yaw = _yaw_to_face_z(forward)
+    yaw[0] = 0.0
+    r_rot = _yrot_quat(yaw)  # (T, 4): world -> heading frame
+
+    # root velocities
+    velocity = rot.quat_rotate(r_rot[1:], global_pos[1:, 0] - global_pos[:-1, 0])  # (T-1, 3)
+    r_velocity = rot.quat_mul(r_rot[1:], rot.quat_conj(r_rot[:-1]))
+    r_velocity = np.arcsin(np.clip(r_velocity[:, 2:3], -1.0, 1.0))
+
+    # rotation-invariant positions: x, z relative to the root, in the heading frame
+    ric = global_pos.copy()
+    ric[..., 0] -= ric[:, 0:1, 0]
+    ric[..., 2] -= ric[:, 0:1, 2]
+    ric = rot.quat_rotate(r_rot[:, None, :], ric)
+    root_y = ric[:, 0, 1:2]
+
+    # joint velocities in the heading frame of t
+    local_vel = rot.quat_rotate(r_rot[:-1, None, :], global_pos[1:] - global_pos[:-1])
+
+    # 6D local rotations of joints 1..21, expressed in the Y-up frame: R_yup = P R P^T
+    R = rot.quat_to_matrix(rot.quat_normalize(local_quat[:, 1:NUM_JOINTS]))
+    R_yup = _P @ R @ _P.T
+    rot6d = rot.matrix_to_6d(R_yup).reshape(T, -1)
+
+    feats = np.concatenate(
+        [
+            r_velocity,
+            velocity[:, [0, 2]],
+            root_y[:-1],
+            ric[:-1, 1:].reshape(T - 1, -1),
+            rot6d[:-1],
+            local_vel.reshape(T - 1, -1),
+            contacts,
+        ],
+        axis=-1,
+    )
+    return feats, Canonical(floor=floor, origin=np.array([origin[2], origin[0]]), yaw=yaw0)
+
+
+def resample_motion(motion: Motion, fps: float) -> Motion:
+    """A motion resampled to ``fps`` over the same time span: root linear, rotations slerp.
+
+    Frames are at ``k / fps`` for ``k = 0 .. floor(duration * fps)`` (the last input frame is
+    dropped when it falls between output frames).
+    """
+    if not (np.isfinite(fps) and fps > 0):
+        raise ValueError(f"fps: expected a positive number, got {fps!r}")
+    if motion.fps == fps:
+        return motion
+    n_out = int(np.floor(motion.duration * fps + 1e-9)) + 1
+    t = np.arange(n_out) / fps * motion.fps  # fractional input frame
+    i0 = np.minimum(np.floor(t).astype(np.int64), motion.num_frames - 1)
+    i1 = np.minimum(i0 + 1, motion.num_frames - 1)
+    a = t - i0
+    root = motion.root_pos[i0] * (1 - a)[:, None] + motion.root_pos[i1] * a[:, None]
+    quat = rot.quat_slerp(motion.joint_quat[i0], motion.joint_quat[i1], np.broadcast_to(a[:, None], (n_out, skeleton.NUM_JOINTS)))
+    return Motion(fps, root, quat, motion.offsets, motion.name, dict(motion.meta))
+
+
+def motion_to_features(motion: Motion, config: FeatureConfig = FeatureConfig()) -> tuple[np.ndarray, Canonical]:
+    """Features (T20 - 1, 263) of a :class:`Motion`, resampled to ``config.fps`` first."""
+    m = resample_motion(motion, config.fps)
+    if m.num_frames < 2:
+        raise ValueError(f"motion: expected at least 2 frames at {config.fps} fps, got {m.num_frames}")
+    return joints_to_features(m.joints, m.joint_quat, config)
+
+
+# ----------------------------------------------------------------------------- recovery (torch)
+def _as_torch(x):
+    if torch is None:  # pragma: no cover
+        raise ImportError("torch is required for feature recovery")
+    if isinstance(x, torch.Tensor):
+        return x, True
+    return torch.as_tensor(np.asarray(x, dtype=np.float64)), False
+
+
+def _check_features(name: str, data) -> None:
+    if data.shape[-1] != FEATURE_DIM or data.ndim < 2:
+        raise ValueError(f"{name}: expected shape (..., T, {FEATURE_DIM}), got {tuple(data.shape)}")
+    bad = ~torch.isfinite(data.detach()).all(-1)
+    if bool(bad.any()):
+        frame = int(torch.nonzero(bad.reshape(-1, bad.shape[-1]).any(0))[0])
+        raise ValueError(f"{name}: non-finite value (NaN or inf) at frame {frame}")
+
+
+def recover_root_rot_pos(data):
+    """Root heading quaternions and root positions from features (HumanML3D's definition).
+
+    Args:
+        data: (..., T, 263) features (torch or numpy, not normalised).
+
+    Returns:
+        ``(r_rot_quat (..., T, 4), r_pos (..., T, 3))``, canonical Y-up frame; ``r_rot_quat``
+        turns the world into each frame's heading frame (w-x-y-z), ``r_pos`` in metres.
+    """
+    data, was_torch = _as_torch(data)
+    _check_features("data", data)
+    rot_vel = data[..., 0]
+    ang = torch.cumsum(torch.nn.functional.pad(rot_vel[..., :-1], (1, 0)), dim=-1)
+    zeros = torch.zeros_like(ang)
+    # HumanML3D stores half the heading change, so (cos a, 0, sin a, 0) is a rotation by 2a
+    r_rot_quat = torch.stack([torch.cos(ang), zeros, torch.sin(ang), zeros], -1)
+    step = torch.zeros(data.shape[:-1] + (3,), dtype=data.dtype, device=data.device)
+    step[..., 1:, 0] = data[..., :-1, 1]
+    step[..., 1:, 2] = data[..., :-1, 2]
+    step = rot.quat_rotate(rot.quat_conj(r_rot_quat), step)
+    r_pos = torch.cumsum(step, dim=-2)
+    r_pos = torch.cat([r_pos[..., 0:1], data[..., 3:4], r_pos[..., 2:3]], -1)
+    if was_torch:
+        return r_rot_quat, r_pos
+    return r_rot_quat.numpy(), r_pos.numpy()
+
+
+def recover_from_ric(data, joints_num: int = NUM_JOINTS):
+    """Joint positions from the features' root and rotation-invariant positions (HumanML3D).
+
+    Args:
+        data: (..., T, 263) features (torch or numpy, not normalised); batched on any leading axes.
+        joints_num: 22.
+
+    Returns:
+        (..., T, 22, 3) joint positions in the canonical **Y-up** frame [m] (lowest joint of the
+        source clip at height 0), torch or numpy like ``data``; differentiable in torch.
+    """
+    if joints_num != NUM_JOINTS:
+        raise ValueError(f"joints_num: expected {NUM_JOINTS}, got {joints_num}")
+    data, was_torch = _as_torch(data)
+    r_rot_quat, r_pos = recover_root_rot_pos(data)
+    ric = data[..., FEATURE_SLICES["ric"]].reshape(data.shape[:-1] + (joints_num - 1, 3))
+    inv = rot.quat_conj(r_rot_quat)[..., None, :].expand(ric.shape[:-1] + (4,))
+    ric = rot.quat_rotate(inv, ric)
+    ric = ric + torch.stack([r_pos[..., 0], torch.zeros_like(r_pos[..., 0]), r_pos[..., 2]], -1)[..., None, :]
+    out = torch.cat([r_pos[..., None, :], ric], dim=-2)
+    return out if was_torch else out.numpy()
+
+
+def features_to_joints(data, sole_offset: float = 0.0):
+    """World joints in **our Z-up frame** from features: :func:`recover_from_ric`, then Y up ->
+    Z up, lifted by ``sole_offset`` [m] (the height of the lowest joint above the ground, from the
+    corpus's ``meta.json``) so that the feet stand on the ground z = 0.
+
+    Args:
+        data: (..., T, 263) features (torch or numpy, not normalised).
+        sole_offset: metres added to every height.
+
+    Returns:
+        (..., T, 22, 3) [m], SMPL order, torch or numpy like ``data``.
+    """
+    if not np.isfinite(sole_offset):
+        raise ValueError(f"sole_offset: expected a finite number of metres, got {sole_offset!r}")
+    j = recover_from_ric(data)
+    # yup_to_zup, (x, y, z) -> (z, x, y), written out so that torch autograd passes through
+    xp = torch if (torch is not None and isinstance(j, torch.Tensor)) else np
+    return xp.stack([j[..., 2], j[..., 0], j[..., 1] + sole_offset], -1)
+
+
+# ----------------------------------------------------------------------------- normalisation
+@dataclass
+class FeatureStats:
+    """Mean and std for feature normalisation ``(x - mean) / std``.
+
+    Attributes:
+        mean: (263,) per-dimension mean.
+        std: (263,) per-dimension std, averaged within each group as HumanML3D does.
+    """
+
+    mean: np.ndarray
+    std: np.ndarray
+
+    def __post_init__(self) -> None:
+        self.mean = np.asarray(self.mean, dtype=np.float64)
+        self.std = np.asarray(self.std, dtype=np.float64)
+        for name, a in (("mean", self.mean), ("std", self.std)):
+            if a.shape != (FEATURE_DIM,):
+                raise ValueError(f"FeatureStats.{name}: expected shape ({FEATURE_DIM},), got {a.shape}")
+            if not np.isfinite(a).all():
+                raise ValueError(f"FeatureStats.{name}: non-finite value at index {int(np.argmax(~np.isfinite(a)))}")
+        if np.any(self.std <= 0):
+            raise ValueError(f"FeatureStats.std: expected positive values, index {int(np.argmax(self.std <= 0))} is not")
+
+    def _cast(self, x):
+        if torch is not None and isinstance(x, torch.Tensor):
+            return (torch.as_tensor(self.mean, dtype=x.dtype, device=x.device),
+                    torch.as_tensor(self.std, dtype=x.dtype, device=x.device))
+        return self.mean.astype(np.asarray(x).dtype), self.std.astype(np.asarray(x).dtype)
+
+    def normalize(self, x):
+        """(..., 263) features -> normalised, numpy or torch like ``x``."""
+        if x.shape[-1] != FEATURE_DIM:
+            raise ValueError(f"x: expected shape (..., {FEATURE_DIM}), got {tuple(x.shape)}")
+        m, s = self._cast(x)
+        return (x - m) / s
+
+    def denormalize(self, x):
+        """Inverse of :meth:`normalize`."""
+        if x.shape[-1] != FEATURE_DIM:
+            raise ValueError(f"x: expected shape (..., {FEATURE_DIM}), got {tuple(x.shape)}")
+        m, s = self._cast(x)
+        return x * s + m
+
+    def save(self, folder: str | os.PathLike) -> None:
+        """Write ``mean.npy`` and ``std.npy`` (float32) into ``folder``."""
+        folder = Path(folder)
+        folder.mkdir(parents=True, exist_ok=True)
+        np.save(folder / "mean.npy", self.mean.astype(np.float32))
+        np.save(folder / "std.npy", self.std.astype(np.float32))
+
+    @classmethod
+    def load(cls, folder: str | os.PathLike) -> "FeatureStats":
+        """Read ``mean.npy`` and ``std.npy`` from ``folder``."""
+        folder = Path(folder)
+        for f in ("mean.npy", "std.npy"):
+            if not (folder / f).is_file():
+                raise FileNotFoundError(f"folder: no {f} in {str(folder)!r}")
+        return cls(np.load(folder / "mean.npy"), np.load(folder / "std.npy"))
+
+
+def compute_stats(features: list[np.ndarray], eps: float = 1e-6) -> FeatureStats:
+    """Mean and group-averaged std over all rows of ``features`` (list of (T_i, 263)).
+
+    As in HumanML3D, the std is averaged within each group (root rotation velocity, root linear
+    velocity, root height, positions, rotations, velocities, contacts), so the relative scale of
+    dimensions inside a group is kept; ``eps`` floors it (a corpus without contact changes).
+    """
+    if not features:
+        raise ValueError("features: expected at least one (T, 263) array, got none")
+    for i, f in enumerate(features):
+        if np.ndim(f) != 2 or np.shape(f)[1] != FEATURE_DIM:
+            raise ValueError(f"features[{i}]: expected shape (T, {FEATURE_DIM}), got {np.shape(f)}")
+        check_finite(f"features[{i}]", f)
+    data = np.concatenate([np.asarray(f, dtype=np.float64) for f in features], 0)
+    mean = data.mean(0)
+    std = data.std(0)
+    for sl in FEATURE_SLICES.values():
+        std[sl] = std[sl].mean()
+    return FeatureStats(mean, np.maximum(std, eps))
+
+
+# ----------------------------------------------------------------------------- corpus
+def build_corpus_features(corpus_dir: str | os.PathLike, config: FeatureConfig = FeatureConfig(),
+                          progress: bool = True) -> dict:
+    """Write ``features/<id>.npy``, ``mean.npy``, ``std.npy`` and ``meta.json`` for a corpus.
+
+    Reads ``index.json`` and ``motions/<id>.npz`` (see ``docs/humanml3d.md`` for the folder
+    layout), makes float32 (T20 - 1, 263) features at ``config.fps``, and the statistics from the
+    ``train`` split. ``meta.json`` holds ``fps``, ``dim``, ``sole_offset`` (the median over the
+    train clips of the clip's lowest-joint height [m]: add it to :func:`features_to_joints`'
+    heights to stand the feet on the ground), the per-clip ``floor`` heights, the config and the
+    list of clips too short for features (skipped).
+
+    Returns the meta dictionary.
+    """
+    from tqdm import tqdm
+
+    root = Path(corpus_dir)
+    index_path = root / "index.json"
+    if not index_path.is_file():
+        raise FileNotFoundError(f"corpus_dir: no index.json in {str(root)!r}; expected a folder "
+                                "written by `warp-physdiff prepare-data`")
+    index = json.loads(index_path.read_text())
+    clips = index.get("clips")
+    if not isinstance(clips, list):
+        raise ValueError(f"{index_path}: expected a 'clips' list")
+    out = root / "features"
+    out.mkdir(exist_ok=True)
+    floors: dict[str, float] = {}
+    train: list[np.ndarray] = []
+    skipped: list[str] = []
+    for clip in tqdm(clips, desc="features", disable=not progress):
+        for key in ("id", "motion", "split"):
+            if key not in clip:
+                raise ValueError(f"{index_path}: clip {clip.get('id', '?')!r} lacks {key!r}")
+        motion = Motion.load(root / clip["motion"])
+        m20 = resample_motion(motion, config.fps)
+        if m20.num_frames < 2:
+            skipped.append(clip["id"])
+            continue
+        feats, canon = joints_to_features(m20.joints, m20.joint_quat, config)
+        feats = feats.astype(np.float32)
+        np.save(out / f"{clip['id']}.npy", feats)
+        floors[clip["id"]] = canon.floor
+        if clip["split"] == "train":
+            train.append(feats)
+    if not train:
+        raise ValueError(f"{index_path}: no clip of the train split has features; cannot compute mean/std")
+    stats = compute_stats(train)
+    stats.save(out)
+    train_ids = [c["id"] for c in clips if c["split"] == "train" and c["id"] in floors]
+    meta = {
+        "fps": config.fps,
+        "dim": FEATURE_DIM,
+        "sole_offset": float(np.median([floors[i] for i in train_ids])),
+        "floor": floors,
+        "contact_threshold": config.contact_threshold,
+        "facing_sigma": config.facing_sigma,
+        "frame": "Y up inside the features; see docs/humanml3d.md",
+        "skipped": skipped,
+    }
+    (out / "meta.json").write_text(json.dumps(meta, indent=1))
+    return meta
