@@ -1,0 +1,149 @@
+"""Physics metrics against hand-computed cases and brute-force geometry."""
+
+import numpy as np
+import pytest
+
+from _features_synth import J, gait, standing
+from warp_physdiff.body.geometry import GeomType
+from warp_physdiff.body.spec import default_body
+from warp_physdiff.metrics import physics as pm
+from warp_physdiff.motion import rotations as rot
+from warp_physdiff.motion.motion import Motion
+
+
+def _brute_lowest(joints, gquat, body):
+    """Lowest point per geom from explicit points: box corners, capsule end spheres, sphere."""
+    out = []
+    for g in body.geoms:
+        qb = gquat[g.body]
+        c = joints[g.body] + rot.quat_rotate(qb, g.pos)
+        R = rot.quat_to_matrix(rot.quat_mul(qb, g.quat))
+        if g.type == GeomType.SPHERE:
+            out.append(c[2] - g.size[0])
+        elif g.type == GeomType.CAPSULE:
+            ends = [c + s * g.size[1] * R[:, 2] for s in (-1, 1)]
+            out.append(min(e[2] for e in ends) - g.size[0])
+        else:
+            signs = np.array(np.meshgrid([-1, 1], [-1, 1], [-1, 1])).reshape(3, -1).T
+            corners = c + (signs * g.size) @ R.T
+            out.append(corners[:, 2].min())
+    return np.array(out)
+
+
+def test_geom_lowest_points_against_brute_force():
+    rng = np.random.default_rng(0)
+    body = default_body()
+    q = rot.quat_normalize(rng.normal(size=(3, 24, 4)))
+    m = Motion(20.0, rng.normal(size=(3, 3)), q)
+    low = pm.geom_lowest_points(m.joints, m.global_quat, body)
+    assert low.shape == (3, len(body.geoms))
+    for t in range(3):
+        np.testing.assert_allclose(low[t], _brute_lowest(m.joints[t], m.global_quat[t], body), atol=1e-12)
+    assert {g.type for g in body.geoms} == {GeomType.SPHERE, GeomType.CAPSULE, GeomType.BOX}
+
+
+def test_standing_on_ground_is_zero():
+    r = pm.physics_metrics(standing())
+    assert r.penetrate[0] == r.floating[0] == r.skate[0] == r.phys_err[0] == 0.0
+    assert r.contact_fraction[0] == 1.0
+
+
+def test_hovering_3cm_floats_25mm():
+    r = pm.physics_metrics(standing(lift=0.03))
+    np.testing.assert_allclose([r.penetrate[0], r.floating[0], r.skate[0]], [0.0, 25.0, 0.0], atol=1e-9)
+    np.testing.assert_allclose(r.phys_err[0], 25.0, atol=1e-9)
+
+
+def test_hover_within_tolerance_is_free():
+    r = pm.physics_metrics(standing(lift=0.004))
+    assert r.floating[0] == 0.0 and r.penetrate[0] == 0.0
+
+
+def test_sinking_2cm_penetrates_15mm():
+    r = pm.physics_metrics(standing(lift=-0.02))
+    np.testing.assert_allclose([r.penetrate[0], r.floating[0], r.skate[0]], [15.0, 0.0, 0.0], atol=1e-9)
+
+
+def test_per_frame_average():
+    # 10 frames on the ground then 10 hovering 3 cm (to the clip's end: no landing, no flight)
+    a, b = standing(T=10), standing(T=10, lift=0.03)
+    m = Motion(20.0, np.concatenate([a.root_pos, b.root_pos]), np.concatenate([a.joint_quat, b.joint_quat]))
+    r = pm.physics_metrics(m)
+    np.testing.assert_allclose(r.floating[0], 25.0 * 10 / 20, atol=1e-9)
+
+
+def test_skating_foot_known_displacement():
+    # right leg raised 45 deg forward, the left foot slides along +X at 0.3 m/s: 15 mm per 20 fps pair
+    T, v = 12, 0.3
+    q = rot.quat_identity((T, 24))
+    q[:, J["R_Hip"]] = rot.quat_from_axis_angle(np.array([0.0, 1.0, 0.0]), -np.pi / 4)
+    root = np.zeros((T, 3))
+    root[:, 0] = v * np.arange(T) / 20.0
+    m = Motion(20.0, root, q)
+    low = pm.body_lowest_points(m.joints, m.global_quat).min(-1)
+    m = Motion(20.0, root - np.array([0, 0, low[0]]), q)
+    contact = pm.foot_contacts(m.joints, m.global_quat)
+    assert contact[:, :2].all() and not contact[:, 2:].any()  # left foot down, right foot up
+    r = pm.physics_metrics(m)
+    np.testing.assert_allclose(r.skate[0], 1000 * v / 20.0, atol=1e-9)
+    np.testing.assert_allclose(r.phys_err[0], r.skate[0], atol=1e-9)
+    # the same motion at 30 fps is resampled to 20 fps: same per-pair displacement
+    root30 = np.zeros((18, 3))
+    root30[:, 0] = v * np.arange(18) / 30.0
+    m30 = Motion(30.0, root30 + (m.root_pos[0] - root[0]), np.repeat(q[:1], 18, 0))
+    np.testing.assert_allclose(pm.physics_metrics(m30).skate[0], 1000 * v / 20.0, atol=1e-9)
+
+
+def _jump(T_stand=8, flight_s=0.4, hover=False):
+    fps = 20.0
+    n = int(round(flight_s * fps)) - 1  # airborne frames strictly between take-off and landing
+    t = np.arange(1, n + 1) / fps
+    v0 = 9.81 * flight_s / 2
+    z = v0 * t - 0.5 * 9.81 * t * t
+    if hover:
+        z = np.full_like(z, z.max())
+    base = standing(T=1).root_pos[0]
+    root = np.concatenate([np.tile(base, (T_stand, 1)), base + np.stack([0 * z, 0 * z, z], -1), np.tile(base, (T_stand, 1))])
+    return Motion(fps, root, rot.quat_identity((len(root), 24)))
+
+
+def test_flight_phase_of_a_jump_is_not_float():
+    r = pm.physics_metrics(_jump())
+    assert r.floating[0] == 0.0
+    assert r.float_all[0] > 10.0
+    assert r.flight_fraction[0] > 0.0
+    no_rule = pm.physics_metrics(_jump(), config=pm.PhysicsMetricsConfig(exclude_flight=False))
+    np.testing.assert_allclose(no_rule.floating[0], r.float_all[0])
+
+
+def test_hovering_between_contacts_is_float():
+    r = pm.physics_metrics(_jump(hover=True))
+    assert r.flight_fraction[0] == 0.0
+    np.testing.assert_allclose(r.floating[0], r.float_all[0])
+    assert r.floating[0] > 10.0
+
+
+def test_long_airborne_run_is_not_flight():
+    r = pm.physics_metrics(_jump(flight_s=0.8))  # a 0.8 s flight: over max_flight_s = 0.5
+    assert r.flight_fraction[0] == 0.0 and r.floating[0] > 0
+
+
+def test_batch_matches_single_and_mean():
+    ms = [standing(lift=0.03), standing(lift=-0.02), gait(T=30)]
+    r = pm.physics_metrics(ms)
+    for i, m in enumerate(ms):
+        np.testing.assert_allclose(pm.physics_metrics(m).phys_err[0], r.phys_err[i])
+    assert r.mean()["Phys-Err"] == pytest.approx(np.mean(r.phys_err))
+
+
+def test_bad_input_raises():
+    m = gait(T=20, fps=20.0)
+    j = np.stack([m.joints, m.joints])
+    q = np.stack([m.global_quat, m.global_quat])
+    j[1, 4, 0, 0] = np.inf
+    with pytest.raises(ValueError, match=r"joints\[1\].*frame 4"):
+        pm.physics_metrics_arrays(j, q, 20.0)
+    with pytest.raises(ValueError, match="global_quat: expected shape"):
+        pm.physics_metrics_arrays(j, q[:, :, :10], 20.0)
+    with pytest.raises(ValueError, match="fps"):
+        pm.physics_metrics_arrays(m.joints, m.global_quat, 30.0)

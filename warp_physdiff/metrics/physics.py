@@ -1,0 +1,310 @@
+"""Physics metrics of motions: Penetrate, Float, Skate and Phys-Err (PhysDiff), in millimetres.
+
+The metrics are computed on the humanoid's collision geometry (spheres, capsules and boxes of
+:attr:`BodySpec.geoms`), placed by each frame's global body orientations and joint positions, at
+20 fps (motions at other rates are resampled first). ``docs/metrics.md`` states every rule; in
+short, per frame ``t`` with ``h_t`` the height of the lowest geometry point (analytic per shape):
+
+* Penetrate_t = max(0, -h_t - tol)
+* Float_t     = max(0,  h_t - tol), 0 in frames of a flight phase
+* Skate_t     = mean horizontal displacement t -> t+1 of the foot joints (L_Ankle, L_Foot,
+  R_Ankle, R_Foot) whose body is in ground contact (lowest point <= ``contact_height``) at
+  both t and t+1; 0 when there is none
+
+each averaged over all frames of a motion (Skate over its T - 1 frame pairs), with
+``tol = 5 mm``; Phys-Err = Penetrate + Float + Skate. A flight phase (running, jumping) is a run
+of airborne frames (``h_t > contact_height``) between two supported frames, at most
+``max_flight_s`` long, whose pelvis height follows free fall (a parabola of acceleration -g)
+within ``ballistic_tolerance``.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from ..body import skeleton
+from ..body.geometry import GeomType
+from ..body.spec import BodySpec, default_body
+from ..motion import rotations as rot
+from ..motion.motion import Motion, check_finite
+
+__all__ = [
+    "FOOT_BODIES",
+    "PhysicsMetricsConfig",
+    "PhysicsMetrics",
+    "geom_lowest_points",
+    "body_lowest_points",
+    "foot_contacts",
+    "flight_frames",
+    "physics_metrics_arrays",
+    "physics_metrics",
+]
+
+_J = {n: i for i, n in enumerate(skeleton.SMPL_JOINT_NAMES)}
+FOOT_BODIES = (_J["L_Ankle"], _J["L_Foot"], _J["R_Ankle"], _J["R_Foot"])
+"""SMPL indices of the foot bodies whose joints the Skate metric follows."""
+
+GRAVITY = 9.81
+"""Gravitational acceleration used by the free-fall test [m/s^2]."""
+
+
+@dataclass(frozen=True)
+class PhysicsMetricsConfig:
+    """Rules of the physics metrics (``docs/metrics.md``).
+
+    Attributes:
+        fps: frame rate the metrics are computed at [Hz]; motions are resampled to it.
+        tolerance: geometry-approximation tolerance taken off penetration and float depths [m].
+        contact_height: a body is in ground contact when its lowest point is at most this high [m].
+        exclude_flight: give Float 0 in the frames of flight phases.
+        max_flight_s: longest airborne run that may count as a flight phase [s].
+        ballistic_tolerance: largest RMS deviation of the pelvis height from a free-fall
+            parabola for an airborne run to count as a flight phase [m].
+    """
+
+    fps: float = 20.0
+    tolerance: float = 0.005
+    contact_height: float = 0.02
+    exclude_flight: bool = True
+    max_flight_s: float = 0.5
+    ballistic_tolerance: float = 0.02
+
+
+@dataclass
+class PhysicsMetrics:
+    """Per-motion physics metrics [mm] (averages over frames; see ``docs/metrics.md``).
+
+    Attributes:
+        penetrate: (N,) mean penetration beyond the tolerance [mm].
+        floating: (N,) mean float beyond the tolerance outside flight phases [mm] (the paper's Float).
+        skate: (N,) mean horizontal foot-joint displacement while in contact [mm per frame pair].
+        phys_err: (N,) penetrate + floating + skate [mm].
+        float_all: (N,) Float with flight frames counted too [mm].
+        flight_fraction: (N,) fraction of frames inside flight phases.
+        contact_fraction: (N,) fraction of frame pairs with at least one foot in contact.
+        num_frames: (N,) frames of each motion at the metrics' rate.
+    """
+
+    penetrate: np.ndarray
+    floating: np.ndarray
+    skate: np.ndarray
+    phys_err: np.ndarray
+    float_all: np.ndarray
+    flight_fraction: np.ndarray
+    contact_fraction: np.ndarray
+    num_frames: np.ndarray
+
+    def mean(self) -> dict[str, float]:
+        """Means over motions (each motion weighs the same), keyed as in the paper's tables."""
+        return {
+            "Penetrate": float(np.mean(self.penetrate)),
+            "Float": float(np.mean(self.floating)),
+            "Skate": float(np.mean(self.skate)),
+            "Phys-Err": float(np.mean(self.phys_err)),
+            "Float (all frames)": float(np.mean(self.float_all)),
+            "Flight frames": float(np.mean(self.flight_fraction)),
+            "Contact pairs": float(np.mean(self.contact_fraction)),
+        }
+
+    @staticmethod
+    def concatenate(parts: list["PhysicsMetrics"]) -> "PhysicsMetrics":
+        """One :class:`PhysicsMetrics` holding the motions of ``parts`` in order."""
+        if not parts:
+            raise ValueError("parts: expected at least one PhysicsMetrics, got none")
+        return PhysicsMetrics(**{k: np.concatenate([getattr(p, k) for p in parts]) for k in PhysicsMetrics.__dataclass_fields__})
+
+
+def _geom_arrays(body: BodySpec):
+    g = body.geoms
+    return (
+        np.array([x.body for x in g], dtype=np.int64),
+        np.array([int(x.type) for x in g], dtype=np.int64),
+        np.array([x.size for x in g], dtype=np.float64),
+        np.array([x.pos for x in g], dtype=np.float64),
+        np.array([x.quat for x in g], dtype=np.float64),
+    )
+
+
+def geom_lowest_points(joints, global_quat, body: BodySpec | None = None) -> np.ndarray:
+    """Height of the lowest point of every collision geom, analytic per shape.
+
+    Args:
+        joints: (..., 24, 3) world joint positions (= body origins) [m], Z up, SMPL order.
+        global_quat: (..., 24, 4) world body orientations, w-x-y-z.
+        body: the humanoid whose ``geoms`` are placed (default: :func:`default_body`).
+
+    Returns:
+        (..., G) heights [m]: sphere ``c_z - r``; capsule ``c_z - |a_z| h - r`` (``a`` its axis);
+        box ``c_z - sum_k |R_zk| s_k`` (``R`` its world orientation, ``s`` half extents).
+    """
+    body = body or default_body()
+    joints = np.asarray(joints, dtype=np.float64)
+    global_quat = np.asarray(global_quat, dtype=np.float64)
+    nb = body.num_bodies
+    if joints.shape[-2:] != (nb, 3):
+        raise ValueError(f"joints: expected shape (..., {nb}, 3), got {joints.shape}")
+    if global_quat.shape != joints.shape[:-1] + (4,):
+        raise ValueError(f"global_quat: expected shape {joints.shape[:-1] + (4,)} to match joints, got {global_quat.shape}")
+    gb, gt, gs, gp, gq = _geom_arrays(body)
+    qb = global_quat[..., gb, :]  # (..., G, 4)
+    centre_z = joints[..., gb, 2] + rot.quat_rotate(qb, np.broadcast_to(gp, qb.shape[:-1] + (3,)))[..., 2]
+    R = rot.quat_to_matrix(rot.quat_mul(qb, np.broadcast_to(gq, qb.shape)))  # (..., G, 3, 3)
+    rz = np.abs(R[..., 2, :])  # (..., G, 3): |z component of each geom axis|
+    sphere = gs[:, 0]
+    capsule = rz[..., 2] * gs[:, 1] + gs[:, 0]
+    box = (rz * gs).sum(-1)
+    extent = np.where(gt == GeomType.SPHERE, sphere, np.where(gt == GeomType.CAPSULE, capsule, box))
+    return centre_z - extent
+
+
+def body_lowest_points(joints, global_quat, body: BodySpec | None = None) -> np.ndarray:
+    """Lowest geometry point of every body (..., 24) [m] (``inf`` for a body without geoms)."""
+    body = body or default_body()
+    low = geom_lowest_points(joints, global_quat, body)
+    gb = np.array([g.body for g in body.geoms])
+    out = np.full(low.shape[:-1] + (body.num_bodies,), np.inf)
+    for b in range(body.num_bodies):
+        sel = gb == b
+        if sel.any():
+            out[..., b] = low[..., sel].min(-1)
+    return out
+
+
+def foot_contacts(joints, global_quat, body: BodySpec | None = None, contact_height: float = 0.02) -> np.ndarray:
+    """Ground contact of the four foot bodies (..., 4) bool, order :data:`FOOT_BODIES`.
+
+    A body is in contact when its lowest geometry point is at most ``contact_height`` [m] high.
+    """
+    return body_lowest_points(joints, global_quat, body)[..., list(FOOT_BODIES)] <= contact_height
+
+
+def _runs(mask: np.ndarray) -> list[tuple[int, int]]:
+    """Maximal runs [start, stop) of True in a 1-D bool array."""
+    d = np.diff(np.concatenate([[0], mask.astype(np.int8), [0]]))
+    return list(zip(np.flatnonzero(d == 1), np.flatnonzero(d == -1)))
+
+
+def flight_frames(lowest, root_height, fps: float, config: PhysicsMetricsConfig = PhysicsMetricsConfig()) -> np.ndarray:
+    """Frames inside flight phases, (T,) bool, of one motion.
+
+    A flight phase is a maximal run of airborne frames (``lowest > contact_height``) with a
+    supported frame before and after it (runs touching the clip's ends are not flights: their
+    landing is not seen), lasting at most ``max_flight_s`` (``run / fps``), and, when it has 3 or
+    more frames, whose pelvis height fits ``a + b t - g t^2 / 2`` with an RMS residual at most
+    ``ballistic_tolerance``.
+
+    Args:
+        lowest: (T,) lowest geometry point per frame [m].
+        root_height: (T,) pelvis height per frame [m].
+        fps: frame rate [Hz].
+        config: the rules.
+    """
+    lowest = np.asarray(lowest, dtype=np.float64)
+    root_height = np.asarray(root_height, dtype=np.float64)
+    T = lowest.shape[0]
+    out = np.zeros(T, dtype=bool)
+    for a, b in _runs(lowest > config.contact_height):
+        if a == 0 or b == T or (b - a) / fps > config.max_flight_s:
+            continue
+        if b - a >= 3:
+            t = np.arange(b - a) / fps
+            z = root_height[a:b] + 0.5 * GRAVITY * t * t  # remove free fall, fit a line
+            A = np.stack([np.ones_like(t), t], -1)
+            coef, *_ = np.linalg.lstsq(A, z, rcond=None)
+            rms = float(np.sqrt(np.mean((A @ coef - z) ** 2)))
+            if rms > config.ballistic_tolerance:
+                continue
+        out[a:b] = True
+    return out
+
+
+def physics_metrics_arrays(joints, global_quat, fps: float, body: BodySpec | None = None,
+                           config: PhysicsMetricsConfig = PhysicsMetricsConfig()) -> PhysicsMetrics:
+    """Physics metrics of a batch of equal-length motions sampled at ``config.fps``.
+
+    Args:
+        joints: (N, T, 24, 3) or (T, 24, 3) world joint positions [m], Z up, SMPL order.
+        global_quat: matching (..., 24, 4) world body orientations, w-x-y-z.
+        fps: their frame rate [Hz]; must equal ``config.fps`` (resample with
+            :func:`physics_metrics` on :class:`Motion` objects otherwise).
+        body: the humanoid (default :func:`default_body`).
+        config: the rules.
+
+    Returns:
+        :class:`PhysicsMetrics` with one entry per motion.
+    """
+    if abs(fps - config.fps) > 1e-9:
+        raise ValueError(f"fps: expected motions at config.fps = {config.fps}, got {fps}; "
+                         "pass Motion objects to physics_metrics to resample them")
+    joints = np.asarray(joints, dtype=np.float64)
+    global_quat = np.asarray(global_quat, dtype=np.float64)
+    if joints.ndim == 3:
+        joints, global_quat = joints[None], global_quat[None]
+    if joints.ndim != 4 or joints.shape[2:] != (skeleton.NUM_JOINTS, 3):
+        raise ValueError(f"joints: expected shape (N, T, 24, 3), got {joints.shape}")
+    if global_quat.shape != joints.shape[:3] + (4,):
+        raise ValueError(f"global_quat: expected shape {joints.shape[:3] + (4,)} to match joints, got {global_quat.shape}")
+    N, T = joints.shape[:2]
+    if T < 2:
+        raise ValueError(f"joints: expected at least 2 frames, got {T}")
+    for i in range(N):
+        check_finite(f"joints[{i}]", joints[i])
+        check_finite(f"global_quat[{i}]", global_quat[i])
+    body = body or default_body()
+    cfg = config
+    body_low = body_lowest_points(joints, global_quat, body)  # (N, T, 24)
+    lowest = body_low.min(-1)  # (N, T)
+    pen = np.maximum(0.0, -lowest - cfg.tolerance)
+    flo = np.maximum(0.0, lowest - cfg.tolerance)
+    flight = np.zeros_like(lowest, dtype=bool)
+    if cfg.exclude_flight:
+        root_h = joints[:, :, 0, 2]
+        for i in range(N):
+            flight[i] = flight_frames(lowest[i], root_h[i], cfg.fps, cfg)
+    flo_sup = np.where(flight, 0.0, flo)
+    contact = body_low[..., list(FOOT_BODIES)] <= cfg.contact_height  # (N, T, 4)
+    both = contact[:, 1:] & contact[:, :-1]  # (N, T-1, 4)
+    feet = joints[..., list(FOOT_BODIES), :2]
+    disp = np.linalg.norm(feet[:, 1:] - feet[:, :-1], axis=-1)  # (N, T-1, 4)
+    n_c = both.sum(-1)
+    skate_t = np.where(n_c > 0, (disp * both).sum(-1) / np.maximum(n_c, 1), 0.0)
+    mm = 1000.0
+    p, f, s = pen.mean(1) * mm, flo_sup.mean(1) * mm, skate_t.mean(1) * mm
+    return PhysicsMetrics(
+        penetrate=p,
+        floating=f,
+        skate=s,
+        phys_err=p + f + s,
+        float_all=flo.mean(1) * mm,
+        flight_fraction=flight.mean(1),
+        contact_fraction=(n_c > 0).mean(1),
+        num_frames=np.full(N, T),
+    )
+
+
+def physics_metrics(motions: Motion | list[Motion], body: BodySpec | None = None,
+                    config: PhysicsMetricsConfig = PhysicsMetricsConfig()) -> PhysicsMetrics:
+    """Physics metrics of :class:`Motion` objects of any lengths and rates (resampled to
+    ``config.fps``); motions of equal resampled length are evaluated as one batch."""
+    from ..motion.humanml3d import resample_motion
+
+    if isinstance(motions, Motion):
+        motions = [motions]
+    if not motions:
+        raise ValueError("motions: expected at least one Motion, got none")
+    res = [resample_motion(m, config.fps) for m in motions]
+    for i, m in enumerate(res):
+        if m.num_frames < 2:
+            raise ValueError(f"motions[{i}]: expected at least 2 frames at {config.fps} fps, got {m.num_frames}")
+    by_len: dict[int, list[int]] = {}
+    for i, m in enumerate(res):
+        by_len.setdefault(m.num_frames, []).append(i)
+    parts: dict[int, PhysicsMetrics] = {}
+    for T, idx in by_len.items():
+        pm = physics_metrics_arrays(np.stack([res[i].joints for i in idx]), np.stack([res[i].global_quat for i in idx]),
+                                    config.fps, body, config)
+        for k, i in enumerate(idx):
+            parts[i] = PhysicsMetrics(**{f: getattr(pm, f)[k:k + 1] for f in PhysicsMetrics.__dataclass_fields__})
+    return PhysicsMetrics.concatenate([parts[i] for i in range(len(res))])
