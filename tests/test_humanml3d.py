@@ -103,6 +103,16 @@ def test_features_to_joints_zup_and_sole_offset():
     np.testing.assert_allclose(j[..., 2], m20.joints[:-1, :22, 2], atol=1e-9)  # heights back in the world
 
 
+def test_features_to_motion_reproduces_joints():
+    m20, f, c = _feats(random_smooth(seed=5))
+    back = h.features_to_motion(torch.as_tensor(f), sole_offset=c.floor)
+    assert back.num_frames == m20.num_frames - 1
+    canon = h.features_to_joints(f, sole_offset=c.floor)
+    assert np.linalg.norm(back.joints[:, :22] - canon, axis=-1).max() < 1e-9
+    np.testing.assert_allclose(rot.quat_canonical(back.joint_quat[:, 1:22]),
+                               rot.quat_canonical(m20.joint_quat[:-1, 1:22]), atol=1e-9)
+
+
 def test_stats_group_std_and_normalize():
     fs = [_feats(gait(turn_rate=r))[1] for r in (0.1, 0.7)]
     st = h.compute_stats(fs)

@@ -67,6 +67,7 @@ __all__ = [
     "recover_root_rot_pos",
     "recover_from_ric",
     "features_to_joints",
+    "features_to_motion",
     "FeatureStats",
     "compute_stats",
     "resample_motion",
@@ -377,6 +378,55 @@ def features_to_joints(data, sole_offset: float = 0.0):
     # yup_to_zup, (x, y, z) -> (z, x, y), written out so that torch autograd passes through
     xp = torch if (torch is not None and isinstance(j, torch.Tensor)) else np
     return xp.stack([j[..., 2], j[..., 0], j[..., 1] + sole_offset], -1)
+
+
+def _kabsch(a, b):
+    """Rotations (T, 3, 3) with ``R @ a_k ~ b_k``: a (K, 3) body-frame vectors, b (T, K, 3)."""
+    H = np.einsum("ki,tkj->tij", a, b)
+    U, _, Vt = np.linalg.svd(H)
+    d = np.sign(np.linalg.det(np.swapaxes(Vt, -1, -2) @ np.swapaxes(U, -1, -2)))
+    D = np.zeros_like(H)
+    D[:, 0, 0] = 1.0
+    D[:, 1, 1] = 1.0
+    D[:, 2, 2] = d
+    return np.swapaxes(Vt, -1, -2) @ D @ np.swapaxes(U, -1, -2)
+
+
+def features_to_motion(data, fps: float = 20.0, sole_offset: float = 0.0,
+                       offsets: np.ndarray = skeleton.REST_OFFSETS) -> Motion:
+    """A :class:`Motion` (canonical frame, Z up) from one clip's features, without IK.
+
+    The root position is the recovered pelvis (lifted by ``sole_offset`` [m]); the pelvis's world
+    orientation is the rotation that best maps its rest offsets to L_Hip, R_Hip and Spine1
+    (Kabsch); joints 1..21 take the 6D slice's local rotations; the hands (22, 23) the identity.
+    For features made from a Motion on the same ``offsets`` this reproduces its joints; for
+    generated features (whose rotations and positions need not agree) it is a starting point for
+    inverse kinematics, not a substitute.
+
+    Args:
+        data: (T, 263) features (numpy or torch, not normalised).
+        fps: their frame rate [Hz].
+        sole_offset: height added to every joint [m] (``meta.json``'s ``sole_offset``).
+        offsets: (24, 3) rest offsets of the skeleton [m].
+
+    Returns:
+        a Motion of T frames at ``fps``.
+    """
+    if torch is not None and isinstance(data, torch.Tensor):
+        data = data.detach().cpu().double().numpy()
+    data = np.asarray(data, dtype=np.float64)
+    if data.ndim != 2 or data.shape[1] != FEATURE_DIM:
+        raise ValueError(f"data: expected shape (T, {FEATURE_DIM}) for one clip, got {data.shape}")
+    joints = features_to_joints(data, sole_offset)  # (T, 22, 3) Z up
+    T = data.shape[0]
+    kids = [_J["L_Hip"], _J["R_Hip"], _J["Spine1"]]
+    offsets = np.asarray(offsets, dtype=np.float64)
+    R_root = _kabsch(offsets[kids], joints[:, kids] - joints[:, :1])
+    quat = rot.quat_identity((T, skeleton.NUM_JOINTS))
+    quat[:, 0] = rot.matrix_to_quat(R_root)
+    R_yup = rot.sixd_to_matrix(data[:, FEATURE_SLICES["rot6d"]].reshape(T, NUM_JOINTS - 1, 6))
+    quat[:, 1:NUM_JOINTS] = rot.matrix_to_quat(_P.T @ R_yup @ _P)
+    return Motion(fps, joints[:, 0], rot.quat_continuous(quat), offsets)
 
 
 # ----------------------------------------------------------------------------- normalisation
