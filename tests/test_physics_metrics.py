@@ -147,3 +147,39 @@ def test_bad_input_raises():
         pm.physics_metrics_arrays(j, q[:, :, :10], 20.0)
     with pytest.raises(ValueError, match="fps"):
         pm.physics_metrics_arrays(m.joints, m.global_quat, 30.0)
+
+
+def test_lowest_points_match_mujoco_geometry():
+    """Geoms placed by our FK agree with MuJoCo's placement of the exported MJCF model."""
+    mujoco = pytest.importorskip("mujoco")
+    from warp_physdiff.body import skeleton as sk
+    from warp_physdiff.body.mjcf import to_mjcf
+
+    body = default_body()
+    model = mujoco.MjModel.from_xml_string(to_mjcf(body))
+    data = mujoco.MjData(model)
+    rng = np.random.default_rng(1)
+    q = rot.quat_normalize(rng.normal(size=(1, 24, 4)))
+    m = Motion(20.0, np.array([[0.3, -0.2, 1.1]]), q)
+    qpos = np.concatenate([m.root_pos[0], m.joint_quat[0, 0]] + [m.joint_quat[0, sk.DFS_TO_SMPL[k]] for k in range(1, 24)])
+    data.qpos[:] = qpos
+    mujoco.mj_kinematics(model, data)
+    ours = pm.body_lowest_points(m.joints, m.global_quat, body)[0]
+    checked = 0
+    for gi in range(model.ngeom):
+        b = model.geom_bodyid[gi]
+        if b == 0:
+            continue  # the floor
+        smpl = sk.DFS_TO_SMPL[b - 1]
+        R = data.geom_xmat[gi].reshape(3, 3)
+        c, s = data.geom_xpos[gi], model.geom_size[gi]
+        t = model.geom_type[gi]
+        if t == mujoco.mjtGeom.mjGEOM_SPHERE:
+            low = c[2] - s[0]
+        elif t == mujoco.mjtGeom.mjGEOM_CAPSULE:
+            low = c[2] - abs(R[2, 2]) * s[1] - s[0]
+        else:
+            low = c[2] - np.abs(R[2]) @ s
+        np.testing.assert_allclose(ours[smpl], low, atol=1e-6)
+        checked += 1
+    assert checked == 24
