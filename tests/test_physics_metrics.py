@@ -42,6 +42,17 @@ def test_geom_lowest_points_against_brute_force():
     assert {g.type for g in body.geoms} == {GeomType.SPHERE, GeomType.CAPSULE, GeomType.BOX}
 
 
+def test_torch_lowest_points_match_numpy_and_differentiate():
+    torch = pytest.importorskip("torch")
+    rng = np.random.default_rng(2)
+    m = Motion(20.0, rng.normal(size=(4, 3)), rot.quat_normalize(rng.normal(size=(4, 24, 4))))
+    j = torch.tensor(m.joints, requires_grad=True)
+    low = pm.body_lowest_points(j, torch.as_tensor(m.global_quat))
+    np.testing.assert_allclose(low.detach().numpy(), pm.body_lowest_points(m.joints, m.global_quat), atol=1e-12)
+    low.min(-1).values.sum().backward()
+    assert j.grad[..., 2].sum().item() == pytest.approx(4.0)  # d(lowest)/dz of its body's origin
+
+
 def test_standing_on_ground_is_zero():
     r = pm.physics_metrics(standing())
     assert r.penetrate[0] == r.floating[0] == r.skate[0] == r.phys_err[0] == 0.0

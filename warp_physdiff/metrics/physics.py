@@ -127,7 +127,7 @@ def _geom_arrays(body: BodySpec):
     )
 
 
-def geom_lowest_points(joints, global_quat, body: BodySpec | None = None) -> np.ndarray:
+def geom_lowest_points(joints, global_quat, body: BodySpec | None = None):
     """Height of the lowest point of every collision geom, analytic per shape.
 
     Args:
@@ -138,38 +138,64 @@ def geom_lowest_points(joints, global_quat, body: BodySpec | None = None) -> np.
     Returns:
         (..., G) heights [m]: sphere ``c_z - r``; capsule ``c_z - |a_z| h - r`` (``a`` its axis);
         box ``c_z - sum_k |R_zk| s_k`` (``R`` its world orientation, ``s`` half extents).
+        numpy in, numpy out; torch tensors in give a differentiable torch result.
     """
     body = body or default_body()
-    joints = np.asarray(joints, dtype=np.float64)
-    global_quat = np.asarray(global_quat, dtype=np.float64)
+    is_torch = rot._is_torch(joints)
+    if is_torch:
+        import torch
+
+        xp = torch
+        cast = lambda a: torch.as_tensor(a, dtype=joints.dtype, device=joints.device)  # noqa: E731
+    else:
+        xp = np
+        joints = np.asarray(joints, dtype=np.float64)
+        global_quat = np.asarray(global_quat, dtype=np.float64)
+        cast = lambda a: a  # noqa: E731
     nb = body.num_bodies
-    if joints.shape[-2:] != (nb, 3):
-        raise ValueError(f"joints: expected shape (..., {nb}, 3), got {joints.shape}")
-    if global_quat.shape != joints.shape[:-1] + (4,):
-        raise ValueError(f"global_quat: expected shape {joints.shape[:-1] + (4,)} to match joints, got {global_quat.shape}")
+    if tuple(joints.shape[-2:]) != (nb, 3):
+        raise ValueError(f"joints: expected shape (..., {nb}, 3), got {tuple(joints.shape)}")
+    if tuple(global_quat.shape) != tuple(joints.shape[:-1]) + (4,):
+        raise ValueError(f"global_quat: expected shape {tuple(joints.shape[:-1]) + (4,)} to match joints, "
+                         f"got {tuple(global_quat.shape)}")
     gb, gt, gs, gp, gq = _geom_arrays(body)
+    gs, gp, gq = cast(gs), cast(gp), cast(gq)
     qb = global_quat[..., gb, :]  # (..., G, 4)
-    centre_z = joints[..., gb, 2] + rot.quat_rotate(qb, np.broadcast_to(gp, qb.shape[:-1] + (3,)))[..., 2]
-    R = rot.quat_to_matrix(rot.quat_mul(qb, np.broadcast_to(gq, qb.shape)))  # (..., G, 3, 3)
-    rz = np.abs(R[..., 2, :])  # (..., G, 3): |z component of each geom axis|
-    sphere = gs[:, 0]
+    gp_b = gp + 0 * qb[..., :3]
+    gq_b = gq + 0 * qb
+    centre_z = joints[..., gb, 2] + rot.quat_rotate(qb, gp_b)[..., 2]
+    R = rot.quat_to_matrix(rot.quat_mul(qb, gq_b))  # (..., G, 3, 3)
+    rz = xp.abs(R[..., 2, :])  # (..., G, 3): |z component of each geom axis|
+    sphere = gs[:, 0] + 0 * rz[..., 0]
     capsule = rz[..., 2] * gs[:, 1] + gs[:, 0]
     box = (rz * gs).sum(-1)
-    extent = np.where(gt == GeomType.SPHERE, sphere, np.where(gt == GeomType.CAPSULE, capsule, box))
+    is_sphere, is_capsule = cast(gt == GeomType.SPHERE), cast(gt == GeomType.CAPSULE)
+    if is_torch:
+        is_sphere, is_capsule = is_sphere.bool(), is_capsule.bool()
+    extent = xp.where(is_sphere, sphere, xp.where(is_capsule, capsule, box))
     return centre_z - extent
 
 
-def body_lowest_points(joints, global_quat, body: BodySpec | None = None) -> np.ndarray:
-    """Lowest geometry point of every body (..., 24) [m] (``inf`` for a body without geoms)."""
+def body_lowest_points(joints, global_quat, body: BodySpec | None = None):
+    """Lowest geometry point of every body (..., 24) [m] (``inf`` for a body without geoms);
+    numpy or torch like :func:`geom_lowest_points`."""
     body = body or default_body()
     low = geom_lowest_points(joints, global_quat, body)
     gb = np.array([g.body for g in body.geoms])
-    out = np.full(low.shape[:-1] + (body.num_bodies,), np.inf)
+    cols = []
     for b in range(body.num_bodies):
-        sel = gb == b
-        if sel.any():
-            out[..., b] = low[..., sel].min(-1)
-    return out
+        sel = np.flatnonzero(gb == b)
+        if len(sel) == 0:
+            cols.append(low[..., 0] * 0 + np.inf)
+        elif rot._is_torch(low):
+            cols.append(low[..., sel].amin(-1))
+        else:
+            cols.append(low[..., sel].min(-1))
+    if rot._is_torch(low):
+        import torch
+
+        return torch.stack(cols, -1)
+    return np.stack(cols, -1)
 
 
 def foot_contacts(joints, global_quat, body: BodySpec | None = None, contact_height: float = 0.02) -> np.ndarray:
@@ -225,7 +251,8 @@ def physics_metrics_arrays(joints, global_quat, fps: float, body: BodySpec | Non
     """Physics metrics of a batch of equal-length motions sampled at ``config.fps``.
 
     Args:
-        joints: (N, T, 24, 3) or (T, 24, 3) world joint positions [m], Z up, SMPL order.
+        joints: (N, T, 24, 3) or (T, 24, 3) world joint positions [m], Z up, SMPL order
+            (numpy, or torch tensors, which are copied to numpy).
         global_quat: matching (..., 24, 4) world body orientations, w-x-y-z.
         fps: their frame rate [Hz]; must equal ``config.fps`` (resample with
             :func:`physics_metrics` on :class:`Motion` objects otherwise).
@@ -235,6 +262,10 @@ def physics_metrics_arrays(joints, global_quat, fps: float, body: BodySpec | Non
     Returns:
         :class:`PhysicsMetrics` with one entry per motion.
     """
+    if rot._is_torch(joints):
+        joints = joints.detach().cpu().double().numpy()
+    if rot._is_torch(global_quat):
+        global_quat = global_quat.detach().cpu().double().numpy()
     if abs(fps - config.fps) > 1e-9:
         raise ValueError(f"fps: expected motions at config.fps = {config.fps}, got {fps}; "
                          "pass Motion objects to physics_metrics to resample them")
