@@ -78,6 +78,14 @@ def test_turning_rate_is_half_heading_change():
     np.testing.assert_allclose(f[1:-1, 0], -0.5 * 0.6 / 20.0, atol=1e-6)
 
 
+def test_turn_through_180_degrees():
+    # a full circle: the heading crosses +-180 deg relative to the first frame; the round trip must hold
+    m20, f, c = _feats(gait(turn_rate=2.5, T=120, sway=0.0))
+    assert np.all(f[1:, 0] < 0)  # a steady left turn: negative in every frame
+    back = c.to_world(h.recover_from_ric(f))
+    assert np.abs(back - m20.joints[:-1, :22]).max() < 1e-9
+
+
 def test_rot6d_holds_true_local_rotations():
     m20, f, _ = _feats(random_smooth(seed=3))
     d6 = f[:, h.FEATURE_SLICES["rot6d"]].reshape(-1, 21, 6)

@@ -230,7 +230,9 @@ def joints_to_features(joints, local_quat, config: FeatureConfig = FeatureConfig
 
     # root velocities
     velocity = rot.quat_rotate(r_rot[1:], global_pos[1:, 0] - global_pos[:-1, 0])  # (T-1, 3)
-    r_velocity = rot.quat_mul(r_rot[1:], rot.quat_conj(r_rot[:-1]))
+    # w >= 0 first: HumanML3D's code takes arcsin(q_y) as it comes, which flips the sign of the
+    # turn on a frame where the heading crosses +-180 degrees (w < 0 there)
+    r_velocity = rot.quat_canonical(rot.quat_mul(r_rot[1:], rot.quat_conj(r_rot[:-1])))
     r_velocity = np.arcsin(np.clip(r_velocity[:, 2:3], -1.0, 1.0))
 
     # rotation-invariant positions: x, z relative to the root, in the heading frame
