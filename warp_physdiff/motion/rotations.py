@@ -9,8 +9,9 @@ Conventions
   is the rotation ``b`` followed by ``a`` (``R(a b) = R(a) R(b)``).
 * Rotation vectors (exp map, axis times angle in radians) are ``(..., 3)``.
 * 6D rotations (Zhou et al. 2019) are the first two **columns** of the rotation matrix,
-  concatenated: ``(..., 6) = [R[:, 0], R[:, 1]]``.  (HumanML3D's 6D uses the first two rows of
-  its matrix convention; :mod:`warp_physdiff.motion.humanml3d` converts at its boundary.)
+  concatenated: ``(..., 6) = [R[:, 0], R[:, 1]]``.  (HumanML3D's cont6d is also the first two
+  columns, of a matrix in its Y-up frame; :mod:`warp_physdiff.motion.humanml3d` converts the
+  frame at its boundary.)
 
 All functions accept numpy arrays or torch tensors of any leading shape and return the same
 kind, computing in the input's dtype.
