@@ -135,8 +135,28 @@ def test_hovering_between_contacts_is_float():
 
 
 def test_long_airborne_run_is_not_flight():
-    r = pm.physics_metrics(_jump(flight_s=0.8))  # a 0.8 s flight: over max_flight_s = 0.5
+    r = pm.physics_metrics(_jump(flight_s=1.2))  # a 1.2 s flight: over max_flight_s = 1 s
     assert r.flight_fraction[0] == 0.0 and r.floating[0] > 0
+
+
+def test_short_hover_plateau_is_float():
+    # three frames 3 cm up between standing frames, the pelvis not falling: Float counts them
+    base = standing(T=1).root_pos[0]
+    root = np.tile(base, (12, 1))
+    root[5:8, 2] += 0.03
+    r = pm.physics_metrics(Motion(20.0, root, rot.quat_identity((12, 24))))
+    assert r.flight_fraction[0] == 0.0
+    np.testing.assert_allclose(r.floating[0], 25.0 * 3 / 12, atol=1e-9)
+
+
+def test_flight_rule_threshold():
+    # the same airborne run passes or fails with the required fall acceleration
+    m = _jump(flight_s=0.3)
+    low = pm.body_lowest_points(m.joints, m.global_quat).min(-1)
+    z = m.joints[:, 0, 2]
+    assert pm.flight_frames(low, z, 20.0).sum() == 5
+    strict = pm.PhysicsMetricsConfig(min_fall_accel=20.0)
+    assert pm.flight_frames(low, z, 20.0, strict).sum() == 0
 
 
 def test_batch_matches_single_and_mean():

@@ -14,8 +14,8 @@ short, per frame ``t`` with ``h_t`` the height of the lowest geometry point (ana
 each averaged over all frames of a motion (Skate over its T - 1 frame pairs), with
 ``tol = 5 mm``; Phys-Err = Penetrate + Float + Skate. A flight phase (running, jumping) is a run
 of airborne frames (``h_t > contact_height``) between two supported frames, at most
-``max_flight_s`` long, whose pelvis height follows free fall (a parabola of acceleration -g)
-within ``ballistic_tolerance``.
+``max_flight_s`` long, over which the pelvis accelerates downwards by at least
+``min_fall_accel`` (half of gravity): the body is falling, not hovering.
 """
 
 from __future__ import annotations
@@ -60,16 +60,16 @@ class PhysicsMetricsConfig:
         contact_height: a body is in ground contact when its lowest point is at most this high [m].
         exclude_flight: give Float 0 in the frames of flight phases.
         max_flight_s: longest airborne run that may count as a flight phase [s].
-        ballistic_tolerance: largest RMS deviation of the pelvis height from a free-fall
-            parabola for an airborne run to count as a flight phase [m].
+        min_fall_accel: least downward acceleration of the pelvis over an airborne run for it
+            to count as a flight phase [m/s^2] (free fall is 9.81; half of it by default).
     """
 
     fps: float = 20.0
     tolerance: float = 0.005
     contact_height: float = 0.02
     exclude_flight: bool = True
-    max_flight_s: float = 0.5
-    ballistic_tolerance: float = 0.02
+    max_flight_s: float = 1.0
+    min_fall_accel: float = 0.5 * GRAVITY
 
 
 @dataclass
@@ -217,9 +217,10 @@ def flight_frames(lowest, root_height, fps: float, config: PhysicsMetricsConfig 
 
     A flight phase is a maximal run of airborne frames (``lowest > contact_height``) with a
     supported frame before and after it (runs touching the clip's ends are not flights: their
-    landing is not seen), lasting at most ``max_flight_s`` (``run / fps``), and, when it has 3 or
-    more frames, whose pelvis height fits ``a + b t - g t^2 / 2`` with an RMS residual at most
-    ``ballistic_tolerance``.
+    take-off or landing is not seen), lasting at most ``max_flight_s`` (``run / fps``), over
+    which the pelvis falls: a quadratic fitted by least squares to the pelvis height over the
+    airborne frames (over the run and its two supported neighbours when it has only 1 or 2
+    frames) has a vertical acceleration of at most ``-min_fall_accel``.
 
     Args:
         lowest: (T,) lowest geometry point per frame [m].
@@ -234,15 +235,13 @@ def flight_frames(lowest, root_height, fps: float, config: PhysicsMetricsConfig 
     for a, b in _runs(lowest > config.contact_height):
         if a == 0 or b == T or (b - a) / fps > config.max_flight_s:
             continue
-        if b - a >= 3:
-            t = np.arange(b - a) / fps
-            z = root_height[a:b] + 0.5 * GRAVITY * t * t  # remove free fall, fit a line
-            A = np.stack([np.ones_like(t), t], -1)
-            coef, *_ = np.linalg.lstsq(A, z, rcond=None)
-            rms = float(np.sqrt(np.mean((A @ coef - z) ** 2)))
-            if rms > config.ballistic_tolerance:
-                continue
-        out[a:b] = True
+        # the airborne frames, or with 1-2 of them the run and its supported neighbours
+        s = np.arange(a, b) if b - a >= 3 else np.arange(a - 1, b + 1)
+        t = (s - a) / fps
+        A = np.stack([np.ones_like(t), t, t * t], -1)
+        coef, *_ = np.linalg.lstsq(A, root_height[s], rcond=None)
+        if 2.0 * coef[2] <= -config.min_fall_accel:
+            out[a:b] = True
     return out
 
 
