@@ -177,6 +177,8 @@ def _corpus(tmp_path, n=3):
 
 def test_build_corpus_features(tmp_path):
     clips = _corpus(tmp_path)
+    (tmp_path / "features").mkdir()
+    np.save(tmp_path / "features" / "gone.npy", np.zeros((2, 263), np.float32))  # a clip since removed
     meta = h.build_corpus_features(tmp_path, progress=False)
     out = tmp_path / "features"
     for c in clips:
@@ -190,6 +192,7 @@ def test_build_corpus_features(tmp_path):
     disk = json.loads((out / "meta.json").read_text())
     assert disk["fps"] == 20 and disk["dim"] == 263 and disk == meta
     assert 0.0 < disk["sole_offset"] < 0.1  # lowest joint (a toe or ankle) a few cm above the sole
+    assert not (out / "gone.npy").exists()
 
 
 def test_prepare_features_cli(tmp_path):

@@ -523,7 +523,8 @@ def build_corpus_features(corpus_dir: str | os.PathLike, config: FeatureConfig =
     ``train`` split. ``meta.json`` holds ``fps``, ``dim``, ``sole_offset`` (the median over the
     train clips of the clip's lowest-joint height [m]: add it to :func:`features_to_joints`'
     heights to stand the feet on the ground), the per-clip ``floor`` heights, the config and the
-    list of clips too short for features (skipped).
+    list of clips too short for features (skipped). Feature files of clips that are no longer
+    in ``index.json`` are removed.
 
     Returns the meta dictionary.
     """
@@ -560,6 +561,10 @@ def build_corpus_features(corpus_dir: str | os.PathLike, config: FeatureConfig =
             train.append(feats)
     if not train:
         raise ValueError(f"{index_path}: no clip of the train split has features; cannot compute mean/std")
+    # features of clips no longer in the index (a rebuilt corpus) go away
+    for stale in out.glob("*.npy"):
+        if stale.stem not in floors and stale.name not in ("mean.npy", "std.npy"):
+            stale.unlink()
     stats = compute_stats(train)
     stats.save(out)
     train_ids = [c["id"] for c in clips if c["split"] == "train" and c["id"] in floors]
