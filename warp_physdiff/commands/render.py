@@ -17,7 +17,7 @@ def register(sub) -> None:
     p.add_argument("--sample", type=int, default=0, help="which motion of a batch file (default 0)")
     p.add_argument("--frame", type=int, default=0, help="frame drawn into a .png (default 0)")
     p.add_argument("--style", choices=("capsules", "skeleton"), default="capsules", help="drawing style")
-    p.add_argument("--fps", type=float, default=None, help="GIF frame rate [Hz] (default: the motion's, at most 30)")
+    p.add_argument("--fps", type=float, default=None, help="GIF frame rate [Hz] (default: the motion's, at most 15)")
     p.add_argument("--dpi", type=int, default=80, help="dots per inch (the figure is 4 x 4 inches)")
     p.set_defaults(func=run)
 

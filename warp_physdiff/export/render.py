@@ -38,7 +38,7 @@ class RenderConfig:
     Attributes:
         style: "capsules" (thick bones sized by the collision radii) or "skeleton" (thin lines).
         fps: frame rate of the GIF [Hz]; frames are dropped to approach it; None keeps the
-            motion's rate up to 30 Hz.
+            motion's rate up to 15 Hz (a 30 fps motion: every 2nd frame).
         size: figure size in inches (width, height).
         dpi: dots per inch of the output.
         elev: camera elevation [deg].
@@ -201,13 +201,13 @@ def render_gif(motion: Motion, path: str | os.PathLike, config: RenderConfig = R
     """Animate ``motion`` into the GIF file ``path`` (Pillow writer); returns the path.
 
     Every ``k``-th frame is drawn, ``k = max(1, round(motion.fps / fps))``, with ``fps`` the
-    config's rate (or the motion's, capped at 30 Hz).
+    config's rate (or the motion's, capped at 15 Hz).
     """
     from matplotlib.animation import FuncAnimation, PillowWriter
 
     config.validate()
     path = _check_path(path, ".gif")
-    target = config.fps if config.fps is not None else min(motion.fps, 30.0)
+    target = config.fps if config.fps is not None else min(motion.fps, 15.0)
     step = max(1, int(round(motion.fps / target)))
     frames = list(range(0, motion.num_frames, step))
     scene = _Scene(motion, body or default_body(), config)
