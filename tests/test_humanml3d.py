@@ -149,6 +149,8 @@ def test_bad_input_raises():
         h.recover_from_ric(bad)
     with pytest.raises(ValueError, match="263"):
         h.recover_from_ric(torch.zeros(4, 262))
+    with pytest.raises(ValueError, match="FeatureConfig.contact_threshold"):
+        h.joints_to_features(m20.joints, m20.joint_quat, h.FeatureConfig(contact_threshold=-1.0))
 
 
 def test_resample_slerp():

@@ -115,12 +115,21 @@ class FeatureConfig:
     contact_threshold: float = 0.002
     facing_sigma: float = 20.0
 
+    def validate(self) -> None:
+        if not (np.isfinite(self.fps) and self.fps > 0):
+            raise ValueError(f"FeatureConfig.fps: expected a positive number, got {self.fps!r}")
+        if not (np.isfinite(self.contact_threshold) and self.contact_threshold > 0):
+            raise ValueError(f"FeatureConfig.contact_threshold: expected a positive number of m^2, got {self.contact_threshold!r}")
+        if not (np.isfinite(self.facing_sigma) and self.facing_sigma >= 0):
+            raise ValueError(f"FeatureConfig.facing_sigma: expected a number >= 0 of frames, got {self.facing_sigma!r}")
+
 
 @dataclass(frozen=True)
 class Canonical:
     """How a clip's world joints map to its canonical feature frame.
 
-    ``canonical_yup = R_y(yaw) @ (zup_to_yup(world) - (origin_x, floor, origin_z))``.
+    ``canonical_yup = R_y(yaw) @ (zup_to_yup(world) - (origin[1], floor, origin[0]))``, with
+    ``R_y`` a rotation about HumanML3D's up axis y (our Z).
 
     Attributes:
         floor: world height (Z) of the clip's lowest joint over all frames [m]; on a corpus
@@ -189,6 +198,7 @@ def joints_to_features(joints, local_quat, config: FeatureConfig = FeatureConfig
     Returns:
         ``(features (T-1, 263) float64, canonical)``: the rows and the clip's canonical frame.
     """
+    config.validate()
     joints = np.asarray(joints, dtype=np.float64)
     if joints.ndim != 3 or joints.shape[1] not in (NUM_JOINTS, skeleton.NUM_JOINTS) or joints.shape[2] != 3:
         raise ValueError(f"joints: expected shape (T, 22 or 24, 3), got {joints.shape}")
