@@ -333,6 +333,13 @@ def recover_root_rot_pos(data):
     """
     data, was_torch = _as_torch(data)
     _check_features("data", data)
+    r_rot_quat, r_pos = _root_rot_pos(data)
+    if was_torch:
+        return r_rot_quat, r_pos
+    return r_rot_quat.numpy(), r_pos.numpy()
+
+
+def _root_rot_pos(data):
     rot_vel = data[..., 0]
     ang = torch.cumsum(torch.nn.functional.pad(rot_vel[..., :-1], (1, 0)), dim=-1)
     zeros = torch.zeros_like(ang)
@@ -343,10 +350,7 @@ def recover_root_rot_pos(data):
     step[..., 1:, 2] = data[..., :-1, 2]
     step = rot.quat_rotate(rot.quat_conj(r_rot_quat), step)
     r_pos = torch.cumsum(step, dim=-2)
-    r_pos = torch.cat([r_pos[..., 0:1], data[..., 3:4], r_pos[..., 2:3]], -1)
-    if was_torch:
-        return r_rot_quat, r_pos
-    return r_rot_quat.numpy(), r_pos.numpy()
+    return r_rot_quat, torch.cat([r_pos[..., 0:1], data[..., 3:4], r_pos[..., 2:3]], -1)
 
 
 def recover_from_ric(data, joints_num: int = NUM_JOINTS):
@@ -363,7 +367,8 @@ def recover_from_ric(data, joints_num: int = NUM_JOINTS):
     if joints_num != NUM_JOINTS:
         raise ValueError(f"joints_num: expected {NUM_JOINTS}, got {joints_num}")
     data, was_torch = _as_torch(data)
-    r_rot_quat, r_pos = recover_root_rot_pos(data)
+    _check_features("data", data)
+    r_rot_quat, r_pos = _root_rot_pos(data)
     ric = data[..., FEATURE_SLICES["ric"]].reshape(data.shape[:-1] + (joints_num - 1, 3))
     inv = rot.quat_conj(r_rot_quat)[..., None, :].expand(ric.shape[:-1] + (4,))
     ric = rot.quat_rotate(inv, ric)
