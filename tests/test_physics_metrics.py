@@ -178,6 +178,8 @@ def test_bad_input_raises():
         pm.physics_metrics_arrays(j, q[:, :, :10], 20.0)
     with pytest.raises(ValueError, match="fps"):
         pm.physics_metrics_arrays(m.joints, m.global_quat, 30.0)
+    with pytest.raises(ValueError, match="PhysicsMetricsConfig.tolerance"):
+        pm.physics_metrics(m, config=pm.PhysicsMetricsConfig(tolerance=-0.001))
 
 
 def test_lowest_points_match_mujoco_geometry():

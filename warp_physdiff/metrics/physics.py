@@ -71,6 +71,18 @@ class PhysicsMetricsConfig:
     max_flight_s: float = 1.0
     min_fall_accel: float = 0.5 * GRAVITY
 
+    def validate(self) -> None:
+        for name in ("fps", "max_flight_s"):
+            v = getattr(self, name)
+            if not (np.isfinite(v) and v > 0):
+                raise ValueError(f"PhysicsMetricsConfig.{name}: expected a positive number, got {v!r}")
+        for name in ("tolerance", "contact_height"):
+            v = getattr(self, name)
+            if not (np.isfinite(v) and v >= 0):
+                raise ValueError(f"PhysicsMetricsConfig.{name}: expected a number >= 0 of metres, got {v!r}")
+        if not np.isfinite(self.min_fall_accel):
+            raise ValueError(f"PhysicsMetricsConfig.min_fall_accel: expected a finite number of m/s^2, got {self.min_fall_accel!r}")
+
 
 @dataclass
 class PhysicsMetrics:
@@ -261,6 +273,7 @@ def physics_metrics_arrays(joints, global_quat, fps: float, body: BodySpec | Non
     Returns:
         :class:`PhysicsMetrics` with one entry per motion.
     """
+    config.validate()
     if rot._is_torch(joints):
         joints = joints.detach().cpu().double().numpy()
     if rot._is_torch(global_quat):
