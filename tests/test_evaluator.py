@@ -234,3 +234,39 @@ def test_shipped_evaluator_on_the_corpus():
     assert text.row("real").summary("R-Prec top-3")[0] > text.row("real, shuffled conditions").summary("R-Prec top-3")[0]
     assert text.row("real").summary("FID")[0] < text.row("real + noise (0.5 std)").summary("FID")[0]
     assert action.row("real").summary("Accuracy")[0] >= 0.9
+
+
+def test_caption_groups_join_clips_that_share_a_caption():
+    from warp_physdiff.metrics.data import caption_groups
+
+    caps = [["a", "b"], ["c"], ["b", "d"], [], ["d"], ["e"], []]
+    np.testing.assert_array_equal(caption_groups(caps), [0, 1, 0, 2, 0, 3, 4])
+
+
+def test_motion_batches_are_scored_through_humanml3d_features(tmp_path):
+    humanml3d = pytest.importorskip("warp_physdiff.motion.humanml3d")
+    from warp_physdiff.motion.motion import Motion, save_motions
+
+    T = 31
+    t = np.arange(T) / 30.0
+    root = np.stack([0.8 * t, np.zeros(T), np.full(T, 0.93)], 1)
+    quat = np.zeros((T, 24, 4))
+    quat[..., 0] = 1.0
+    motions = [Motion(30.0, root, quat, meta={"caption": "a person walks forward", "content": "walk"}),
+               Motion(30.0, root * [0.5, 1, 1], quat, meta={"caption": "someone walks slowly", "content": "walk"})]
+    p = save_motions(motions, tmp_path / "gen.npz")
+    gen = load_generated(p)
+    assert gen.captions == [["a person walks forward"], ["someone walks slowly"]] and gen.contents == ["walk", "walk"]
+    np.testing.assert_allclose(gen.features[0], humanml3d.motion_to_features(motions[0])[0], atol=1e-5)
+
+
+def test_sentence_embeddings_are_frozen_unit_vectors():
+    from warp_physdiff.metrics.text_embedding import SENTENCE_DIM, sentence_embeddings
+
+    e = sentence_embeddings(["a person walks forward", "someone waves the left hand", "a person walks forward"])
+    assert e.shape == (3, SENTENCE_DIM) and e.dtype == np.float32
+    np.testing.assert_allclose(np.linalg.norm(e, axis=1), 1.0, atol=1e-5)
+    np.testing.assert_array_equal(e[0], e[2])
+    assert e[0] @ e[1] < 0.9
+    with pytest.raises(ValueError, match="texts: expected a list of non-empty strings"):
+        sentence_embeddings(["ok", ""])

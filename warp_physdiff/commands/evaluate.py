@@ -19,6 +19,7 @@ def register(sub) -> None:
     p.add_argument("--repeats", type=int, default=None, help="repetitions per row (default: ProtocolConfig)")
     p.add_argument("--seed", type=int, default=0, help="random seed")
     p.add_argument("--no-controls", action="store_true", help="leave out the real row and its noised/shuffled controls")
+    p.add_argument("--threads", type=int, default=1, help="torch CPU threads (default 1)")
     p.add_argument("--json", default=None, metavar="OUT.json", help="also write the tables as JSON")
     p.set_defaults(func=run)
 
@@ -27,10 +28,15 @@ def run(args: argparse.Namespace) -> int:
     import json
     from pathlib import Path
 
+    import torch
+
     from ..metrics.data import load_corpus_features
     from ..metrics.evaluation import ProtocolConfig, evaluate_tables, load_generated
     from ..metrics.evaluator import Evaluator
 
+    if args.threads < 1:
+        raise ValueError(f"--threads: expected a positive integer, got {args.threads}")
+    torch.set_num_threads(args.threads)
     config = ProtocolConfig(seed=args.seed)
     if args.repeats is not None:
         config.repeats = args.repeats

@@ -14,7 +14,8 @@ def register(sub) -> None:
     p.add_argument("--epochs", type=int, default=None, help="training epochs (default: TrainEvaluatorConfig)")
     p.add_argument("--seed", type=int, default=0, help="random seed")
     p.add_argument("--log-dir", default=None, help="TensorBoard log folder")
-    p.add_argument("--threads", type=int, default=None, help="torch CPU threads (default: torch's choice)")
+    p.add_argument("--threads", type=int, default=1,
+                   help="torch CPU threads (default 1: small networks train fastest on one thread)")
     p.set_defaults(func=run)
 
 
@@ -25,10 +26,9 @@ def run(args: argparse.Namespace) -> int:
 
     from ..metrics.evaluator import TrainEvaluatorConfig, default_evaluator_dir, train_evaluator_on_corpus
 
-    if args.threads is not None:
-        if args.threads < 1:
-            raise ValueError(f"--threads: expected a positive integer, got {args.threads}")
-        torch.set_num_threads(args.threads)
+    if args.threads < 1:
+        raise ValueError(f"--threads: expected a positive integer, got {args.threads}")
+    torch.set_num_threads(args.threads)
     cfg = TrainEvaluatorConfig(seed=args.seed, log_dir=args.log_dir)
     if args.epochs is not None:
         cfg.epochs = args.epochs

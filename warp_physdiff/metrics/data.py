@@ -6,8 +6,8 @@ one split of a corpus folder (``index.json`` + ``features/<id>.npy``, the data i
 ``prepare-data`` and ``prepare-features``); :func:`crop_windows` cuts the fixed-length padded
 windows the networks see.
 
-Caption groups: clips whose caption lists are equal describe the same thing (the corpus's
-captions are templates per content and style), so they share a group. Contrastive training does
+Caption groups: clips that share any caption describe the same thing (the corpus's captions are
+templates per content and style), so they share a group (:func:`caption_groups`). Contrastive training does
 not push apart motions of one group, and R-Precision batches never hold two motions of one group
 (otherwise a text would have two correct motions in its batch and the chance level would not be
 ``k / 32``).
@@ -21,7 +21,7 @@ from pathlib import Path
 
 import numpy as np
 
-__all__ = ["FEATURE_DIM", "FeatureSet", "load_corpus_features", "load_normalization", "crop_windows",
+__all__ = ["FEATURE_DIM", "FeatureSet", "caption_groups", "load_corpus_features", "load_normalization", "crop_windows",
            "distinct_group_order"]
 
 FEATURE_DIM = 263
@@ -38,7 +38,7 @@ class FeatureSet:
             for action-only sets).
         contents: N content (action) labels; empty strings where unknown.
         ids: N names (clip ids), for messages.
-        groups: (N,) int caption group of each motion (equal caption lists = equal group).
+        groups: (N,) int caption group of each motion (default: :func:`caption_groups`).
     """
 
     features: list[np.ndarray]
@@ -66,9 +66,7 @@ class FeatureSet:
         self.features = feats
         self.captions = [list(c) for c in self.captions]
         if self.groups is None:
-            keys: dict[tuple, int] = {}
-            self.groups = np.array([keys.setdefault(tuple(sorted(c)) if c else ("#", i), len(keys))
-                                    for i, c in enumerate(self.captions)], dtype=np.int64)
+            self.groups = caption_groups(self.captions)
         else:
             self.groups = np.asarray(self.groups, dtype=np.int64)
             if self.groups.shape != (n,):
@@ -89,6 +87,31 @@ class FeatureSet:
                           [self.contents[i] for i in idx], [self.ids[i] for i in idx], self.groups[idx])
 
 
+def caption_groups(captions: list[list[str]]) -> np.ndarray:
+    """(N,) group of each motion: motions linked by a shared caption (transitively) share a group.
+
+    Motions without captions get a group each. Groups are numbered 0, 1, ... in order of first
+    appearance.
+    """
+    parent = list(range(len(captions)))
+
+    def find(i: int) -> int:
+        while parent[i] != i:
+            parent[i] = parent[parent[i]]
+            i = parent[i]
+        return i
+
+    owner: dict[str, int] = {}
+    for i, caps in enumerate(captions):
+        for c in caps:
+            j = owner.setdefault(c, i)
+            ri, rj = find(i), find(j)
+            if ri != rj:
+                parent[max(ri, rj)] = min(ri, rj)
+    numbers: dict[int, int] = {}
+    return np.array([numbers.setdefault(find(i), len(numbers)) for i in range(len(captions))], dtype=np.int64)
+
+
 def _read_index(corpus_dir: Path) -> dict:
     path = corpus_dir / "index.json"
     if not path.is_file():
@@ -107,7 +130,7 @@ def load_corpus_features(corpus_dir, split: str, min_frames: int = 16) -> Featur
         corpus_dir: folder with ``index.json`` and ``features/<id>.npy`` (T, 263) float32.
         split: "train", "val" or "test".
         min_frames: clips with fewer feature frames (20 fps) are left out (the networks downsample
-            time by 4).
+            time by 4), and so are the clips ``features/meta.json`` lists as ``skipped``.
 
     Returns:
         The split's clips in index order (captions, content label, caption groups).
@@ -116,9 +139,11 @@ def load_corpus_features(corpus_dir, split: str, min_frames: int = 16) -> Featur
         raise ValueError(f"split: expected 'train', 'val' or 'test', got {split!r}")
     corpus_dir = Path(corpus_dir)
     index = _read_index(corpus_dir)
+    meta_path = corpus_dir / "features" / "meta.json"
+    skipped = set(json.loads(meta_path.read_text()).get("skipped", [])) if meta_path.is_file() else set()
     feats, caps, contents, ids = [], [], [], []
     for clip in index["clips"]:
-        if clip.get("split") != split:
+        if clip.get("split") != split or clip["id"] in skipped:
             continue
         path = corpus_dir / "features" / f"{clip['id']}.npy"
         if not path.is_file():

@@ -132,6 +132,8 @@ class EvaluationTable:
 
 def _fmt(x: float, digits: int) -> str:
     """Fixed point, or two significant digits for small non-zero values (FID of real motions)."""
+    if abs(x) < 1e-9:
+        x = 0.0
     return f"{x:.1e}" if x != 0 and abs(x) < 10.0 ** -(digits - 1) else f"{x:.{digits}f}"
 
 
@@ -357,7 +359,7 @@ def load_generated(path) -> FeatureSet:
 
     Accepts a feature batch (:func:`save_feature_batch`: key ``features``) or a Motion batch
     (``save_motions``: key ``root_pos``; its motions are turned into HumanML3D features at 20 fps
-    by :func:`warp_physdiff.motion.humanml3d.motions_to_features`). Conditions come from each
+    by :func:`warp_physdiff.motion.humanml3d.motion_to_features`). Conditions come from each
     sample's meta: ``caption`` and ``content``.
     """
     path = Path(path)
@@ -392,4 +394,4 @@ def _motion_features(motions) -> list[np.ndarray]:
     except ImportError as exc:
         raise ValueError("motions: scoring Motion files needs warp_physdiff.motion.humanml3d (HumanML3D "
                          "features); pass a feature batch (save_feature_batch) instead") from exc
-    return [np.asarray(f, dtype=np.float32) for f in humanml3d.motions_to_features(motions)]
+    return [np.asarray(humanml3d.motion_to_features(m)[0], dtype=np.float32) for m in motions]

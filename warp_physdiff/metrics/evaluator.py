@@ -54,11 +54,11 @@ class EvaluatorConfig:
     """Size of one motion feature frame (263 for HumanML3D)."""
     text_dim: int = SENTENCE_DIM
     """Size of the frozen sentence embedding (384 for all-MiniLM-L6-v2)."""
-    conv_hidden: int = 128
-    """Channels of the two strided convolutions of the motion encoders."""
-    gru_hidden: int = 128
+    conv_hidden: int = 64
+    """Channels of the input layer and the two strided convolutions of the motion encoders."""
+    gru_hidden: int = 64
     """Hidden size per direction of the motion encoders' bidirectional GRU."""
-    embed_dim: int = 128
+    embed_dim: int = 64
     """Size of the text-motion co-embedding and of the classifier's feature layer."""
     text_hidden: int = 256
     """Hidden width of the text encoder's MLP."""
@@ -96,8 +96,8 @@ class TrainEvaluatorConfig:
 class MotionEncoder(nn.Module):
     """Normalised features (B, L, D) with lengths (B,) -> (B, out_dim).
 
-    Two Conv1d(kernel 4, stride 2, padding 1) + LeakyReLU(0.2) layers (time / 4), a linear
-    layer, a bidirectional GRU over the valid downsampled frames, and an MLP on the final forward
+    A per-frame linear layer, two Conv1d(kernel 4, stride 2, padding 1) + LeakyReLU(0.2) layers
+    (time / 4), a linear layer, a bidirectional GRU over the valid downsampled frames, and an MLP on the final forward
     and backward states concatenated with the mean of the downsampled frames. Frames past a sequence's length are zeroed after every convolution, so
     an embedding does not depend on the padding of its batch.
     """
@@ -105,7 +105,8 @@ class MotionEncoder(nn.Module):
     def __init__(self, cfg: EvaluatorConfig, out_dim: int):
         super().__init__()
         self.unit = cfg.unit
-        self.conv1 = nn.Conv1d(cfg.feature_dim, cfg.conv_hidden, 4, 2, 1)
+        self.inp = nn.Linear(cfg.feature_dim, cfg.conv_hidden)
+        self.conv1 = nn.Conv1d(cfg.conv_hidden, cfg.conv_hidden, 4, 2, 1)
         self.conv2 = nn.Conv1d(cfg.conv_hidden, cfg.conv_hidden, 4, 2, 1)
         self.drop = nn.Dropout(cfg.dropout)
         self.act = nn.LeakyReLU(0.2)
@@ -121,7 +122,7 @@ class MotionEncoder(nn.Module):
 
     def forward(self, x: torch.Tensor, lengths: torch.Tensor) -> torch.Tensor:
         lengths = lengths.to(torch.int64)
-        h = x.transpose(1, 2)  # (B, D, L)
+        h = self._mask(self.act(self.inp(x)).transpose(1, 2), lengths)  # (B, C, L)
         h = self._mask(self.act(self.drop(self.conv1(h))), lengths // 2)
         h = self._mask(self.act(self.drop(self.conv2(h))), lengths // 4)
         h = self.proj(h.transpose(1, 2))  # (B, L/4, C)
@@ -343,10 +344,17 @@ class Evaluator:
 
 
 # ------------------------------------------------------------------------------------ training
-def _batches(n: int, batch_size: int, rng: np.random.Generator) -> list[np.ndarray]:
-    perm = rng.permutation(n)
-    nb = max(1, n // batch_size)  # drop the last incomplete batch unless it is the only one
-    return [perm[i * batch_size:(i + 1) * batch_size] for i in range(nb)]
+def _batches(lengths: np.ndarray, batch_size: int, rng: np.random.Generator) -> list[np.ndarray]:
+    """Batches of positions into ``lengths`` holding clips of similar length (less padding), in
+    random order; the clips are shuffled among those of about the same length. The last
+    incomplete batch is dropped unless it is the only one."""
+    n = len(lengths)
+    key = np.asarray(lengths, dtype=np.float64) * rng.uniform(0.85, 1.15, n)
+    order = np.argsort(key, kind="stable")
+    nb = max(1, n // batch_size)
+    start = int(rng.integers(0, n - nb * batch_size + 1))
+    batches = [order[start + i * batch_size:start + (i + 1) * batch_size] for i in range(nb)]
+    return [batches[i] for i in rng.permutation(nb)]
 
 
 def _writer(log_dir: str | None):
@@ -383,7 +391,7 @@ def _train_text_motion(ev: Evaluator, train: FeatureSet, val: FeatureSet, text_e
         ev.motion_encoder.train()
         ev.text_encoder.train()
         total = 0.0
-        batches = _batches(len(train_idx), cfg.batch_size, rng)
+        batches = _batches(np.minimum(train.lengths[train_idx], ev.config.max_frames), cfg.batch_size, rng)
         for b in batches:
             idx = [train_idx[i] for i in b]
             x, lengths = ev._windows([train.features[i] for i in idx], rng)
@@ -432,7 +440,7 @@ def _train_classifier(ev: Evaluator, train: FeatureSet, val: FeatureSet, cfg: Tr
     for epoch in _tqdm(range(cfg.epochs), cfg.progress, "action classifier"):
         ev.classifier.train()
         total = 0.0
-        batches = _batches(tr.size, cfg.batch_size, rng)
+        batches = _batches(np.minimum(train.lengths[tr], ev.config.max_frames), cfg.batch_size, rng)
         for b in batches:
             idx = tr[b]
             x, lengths = ev._windows([train.features[i] for i in idx], rng)
