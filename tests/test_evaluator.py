@@ -217,6 +217,17 @@ def test_cli_train_and_evaluate(splits, tmp_path, capsys):
     tables = json.loads((tmp_path / "t.json").read_text())
     assert set(tables["text_to_motion"]["rows"]) == {"real", "real + noise (0.5 std)", "real, shuffled conditions"}
     assert main(["evaluate", "--corpus", str(tmp_path / "none"), "--evaluator", str(tmp_path / "ev")]) == 2
+    # generated motions: one feature batch per repetition, no controls
+    test = splits[2]
+    gens = []
+    for r in range(2):
+        gens.append(str(save_feature_batch(tmp_path / f"gen{r}.npz", test.features, [c[r % 2] for c in test.captions],
+                                           test.contents)))
+    assert main(["evaluate", "--corpus", str(corpus), "--evaluator", str(tmp_path / "ev"), "--motions", *gens,
+                 "--name", "mine", "--no-controls"]) == 0
+    out = capsys.readouterr().out
+    assert "| mine (R=2) |" in out and "| real" not in out
+    assert main(["evaluate", "--corpus", str(corpus), "--evaluator", str(tmp_path / "ev"), "--no-controls"]) == 2
 
 
 # ------------------------------------------------------------------------------------ the corpus

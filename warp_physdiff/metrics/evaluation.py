@@ -296,7 +296,7 @@ def evaluate_tables(evaluator: Evaluator, reference: FeatureSet,
     if evaluator.classifier is not None:
         action.notes = [
             f"Content classifier over {len(evaluator.classes)} labels: chance accuracy "
-            f"1/{len(evaluator.classes)} = {1 / len(evaluator.classes):.3f} (balanced classes).",
+            f"1/{len(evaluator.classes)} = {1 / len(evaluator.classes):.3f} (uniform guess).",
             f"FID on classifier features against the real test motions; Diversity over min("
             f"{config.action_diversity_times}, N) pairs; Multimodality over {config.action_multimodality_times} "
             "pairs per label.",
