@@ -278,12 +278,15 @@ def evaluate_tables(evaluator: Evaluator, reference: FeatureSet,
                                                             for r in reals]
         runs["real, shuffled conditions"] = [shuffled_control(r, rng) for r in reals]
     control_names = set(runs)
+    single: list[str] = []
     for name, sets in (generated or {}).items():
         if name in control_names:
             raise ValueError(f"generated: row name {name!r} is taken by a control row")
         if not sets:
             raise ValueError(f"generated[{name!r}]: expected at least one motion set")
         runs[name] = list(sets) if len(sets) > 1 else list(sets) * config.repeats
+        if len(sets) == 1:
+            single.append(name)
     n_groups = np.unique(reference.groups).size
     text = EvaluationTable("Text-to-motion", TEXT_METRICS, notes=[
         f"R-Precision in batches of {config.batch_size} motions of distinct caption groups: chance is "
@@ -292,6 +295,9 @@ def evaluate_tables(evaluator: Evaluator, reference: FeatureSet,
         f"FID against the {len(reference)} real test motions ({n_groups} caption groups); Diversity over "
         f"min({config.diversity_times}, N) pairs; MultiModality only where a caption was generated twice or more.",
         f"95% confidence half-width over R repetitions; seed {config.seed}."])
+    if single:
+        text.notes.append(f"{', '.join(single)}: one motion set scored R times (the interval covers the "
+                          "evaluation's windows, batches and pairs, not repeated generation).")
     action = EvaluationTable("Action-to-motion", ACTION_METRICS)
     if evaluator.classifier is not None:
         action.notes = [

@@ -20,6 +20,7 @@ from __future__ import annotations
 
 import json
 import math
+import time
 from dataclasses import asdict, dataclass
 from pathlib import Path
 from typing import Callable
@@ -503,9 +504,13 @@ def train_evaluator(train: FeatureSet, val: FeatureSet, mean: np.ndarray, std: n
     writer = _writer(cfg.log_dir)
     info = {"train_clips": len(train), "val_clips": len(val), "epochs": cfg.epochs, "seed": cfg.seed,
             "train_config": {k: v for k, v in asdict(cfg).items() if k not in ("log_dir", "progress")}}
+    t0 = time.perf_counter()
     info["text_motion"] = _train_text_motion(ev, train, val, text_embed, cfg, writer)
+    info["text_motion"]["seconds"] = round(time.perf_counter() - t0, 1)
     if ev.classifier is not None:
+        t0 = time.perf_counter()
         info["action"] = _train_classifier(ev, train, val, cfg, writer)
+        info["action"]["seconds"] = round(time.perf_counter() - t0, 1)
         info["action"]["classes_left_out"] = [str(c) for c, n in zip(labels, counts) if n < cfg.class_min_train]
     if writer is not None:
         writer.close()
