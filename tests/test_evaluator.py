@@ -281,3 +281,16 @@ def test_sentence_embeddings_are_frozen_unit_vectors():
     assert e[0] @ e[1] < 0.9
     with pytest.raises(ValueError, match="texts: expected a list of non-empty strings"):
         sentence_embeddings(["ok", ""])
+
+
+def test_training_without_validation_clips_and_bad_configs(splits):
+    train, _, _, mean, std = splits
+    empty = FeatureSet([], [], [])
+    small = train.subset(range(0, len(train), 4))
+    ev = train_evaluator(small, empty, mean, std, SMALL, TrainEvaluatorConfig(epochs=1, batch_size=16, progress=False,
+                                                                             class_min_train=2))
+    assert ev.info["text_motion"]["best_epoch"] == 0 and ev.info["action"]["best_val_accuracy"] is None
+    with pytest.raises(ValueError, match="train_config: expected epochs >= 1"):
+        train_evaluator(small, empty, mean, std, SMALL, TrainEvaluatorConfig(epochs=0))
+    with pytest.raises(ValueError, match="mean, std: expected shape"):
+        Evaluator(SMALL, mean[:10], std, [])

@@ -384,9 +384,10 @@ def _train_text_motion(ev: Evaluator, train: FeatureSet, val: FeatureSet, text_e
     sched = torch.optim.lr_scheduler.CosineAnnealingLR(opt, T_max=max(1, cfg.epochs))
     train_idx = [i for i in range(len(train)) if train.captions[i]]
     val_idx = [i for i in range(len(val)) if val.captions[i]]
-    val_x, val_len = ev._windows([val.features[i] for i in val_idx], None)
-    val_s = torch.from_numpy(np.stack([table[val.captions[i][0]] for i in val_idx]))
-    val_g = torch.from_numpy(val.groups[val_idx])
+    if val_idx:
+        val_x, val_len = ev._windows([val.features[i] for i in val_idx], None)
+        val_s = torch.from_numpy(np.stack([table[val.captions[i][0]] for i in val_idx]))
+        val_g = torch.from_numpy(val.groups[val_idx])
     best, best_state, history = math.inf, None, []
     for epoch in _tqdm(range(cfg.epochs), cfg.progress, "text-motion evaluator"):
         ev.motion_encoder.train()
@@ -410,7 +411,7 @@ def _train_text_motion(ev: Evaluator, train: FeatureSet, val: FeatureSet, text_e
         ev.eval()
         with torch.no_grad():
             vloss = float(contrastive_loss(ev.text_encoder(val_s), ev.motion_encoder(val_x, val_len),
-                                           val_g[:, None] == val_g[None, :], cfg.margin)) if val_idx else total
+                                           val_g[:, None] == val_g[None, :], cfg.margin)) if val_idx else total / len(batches)
         history.append({"epoch": epoch, "train_loss": total / len(batches), "val_loss": vloss})
         if writer is not None:
             writer.add_scalar("text_motion/train_loss", total / len(batches), epoch)
@@ -437,7 +438,7 @@ def _train_classifier(ev: Evaluator, train: FeatureSet, val: FeatureSet, cfg: Tr
     counts = np.bincount(y_train[tr], minlength=len(ev.classes)).astype(np.float64)
     weight = torch.as_tensor(counts.sum() / (len(ev.classes) * np.maximum(counts, 1.0)), dtype=torch.float32)
     loss_fn = nn.CrossEntropyLoss(weight=weight)
-    best, best_state = -1.0, None
+    best, best_state = -math.inf, None
     for epoch in _tqdm(range(cfg.epochs), cfg.progress, "action classifier"):
         ev.classifier.train()
         total = 0.0
