@@ -83,7 +83,8 @@ def sentence_embeddings(texts: list[str]) -> np.ndarray:
         return np.zeros((0, SENTENCE_DIM), dtype=np.float32)
     new = [t for t in dict.fromkeys(texts) if t not in _CACHE]
     if new:
-        vecs = _model().encode(new, convert_to_numpy=True, normalize_embeddings=True, batch_size=64)
+        vecs = _model().encode(new, convert_to_numpy=True, normalize_embeddings=True, batch_size=64,
+                               show_progress_bar=False)
         for t, v in zip(new, vecs):
             _CACHE[t] = np.asarray(v, dtype=np.float32)
     return np.stack([_CACHE[t] for t in texts])
