@@ -294,3 +294,20 @@ def test_training_without_validation_clips_and_bad_configs(splits):
         train_evaluator(small, empty, mean, std, SMALL, TrainEvaluatorConfig(epochs=0))
     with pytest.raises(ValueError, match="mean, std: expected shape"):
         Evaluator(SMALL, mean[:10], std, [])
+
+
+def test_evaluator_refuses_features_it_was_not_trained_on(trained, tmp_path, splits, capsys):
+    trained.check_normalization(trained.mean, trained.std)
+    shifted = trained.mean.copy()
+    shifted[7] += 0.01 * trained.std[7]
+    with pytest.raises(ValueError, match="feature 7: mean off by 0.01 std.*retrain"):
+        trained.check_normalization(shifted, trained.std)
+    from warp_physdiff.cli import main
+
+    corpus = _write_corpus(tmp_path / "corpus", splits)  # the splits' mean/std: the trained evaluator's
+    trained.save(tmp_path / "ev")
+    np.save(corpus / "features" / "std.npy", (trained.std * 1.1).astype(np.float32))
+    args = ["evaluate", "--corpus", str(corpus), "--evaluator", str(tmp_path / "ev"), "--repeats", "1"]
+    assert main(args) == 2
+    assert "retrain" in capsys.readouterr().err
+    assert main(args + ["--skip-feature-check"]) == 0

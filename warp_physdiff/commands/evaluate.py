@@ -20,6 +20,8 @@ def register(sub) -> None:
     p.add_argument("--seed", type=int, default=0, help="random seed")
     p.add_argument("--no-controls", action="store_true", help="leave out the real row and its noised/shuffled controls")
     p.add_argument("--threads", type=int, default=1, help="torch CPU threads (default 1)")
+    p.add_argument("--skip-feature-check", action="store_true",
+                   help="score even if the corpus's feature mean/std differ from the evaluator's")
     p.add_argument("--json", default=None, metavar="OUT.json", help="also write the tables as JSON")
     p.set_defaults(func=run)
 
@@ -30,7 +32,7 @@ def run(args: argparse.Namespace) -> int:
 
     import torch
 
-    from ..metrics.data import load_corpus_features
+    from ..metrics.data import load_corpus_features, load_normalization
     from ..metrics.evaluation import ProtocolConfig, evaluate_tables, load_generated
     from ..metrics.evaluator import Evaluator
 
@@ -43,6 +45,8 @@ def run(args: argparse.Namespace) -> int:
     if args.no_controls and not args.motions:
         raise ValueError("--no-controls: expected --motions as well (nothing would be scored)")
     evaluator = Evaluator.load(args.evaluator)
+    if not args.skip_feature_check:
+        evaluator.check_normalization(*load_normalization(args.corpus))
     reference = load_corpus_features(args.corpus, args.split)
     generated = {args.name: [load_generated(p) for p in args.motions]} if args.motions else None
     text, action = evaluate_tables(evaluator, reference, generated, config, controls=not args.no_controls)

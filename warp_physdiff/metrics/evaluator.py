@@ -304,6 +304,26 @@ class Evaluator:
         table = {c: i for i, c in enumerate(self.classes)}
         return np.array([table.get(c, -1) for c in contents], dtype=np.int64)
 
+    def check_normalization(self, mean: np.ndarray, std: np.ndarray, tol: float = 1e-3) -> None:
+        """Raise ``ValueError`` unless ``mean``/``std`` (263,) are the ones the evaluator was trained with.
+
+        The networks only mean something for the feature definition they were trained on; a corpus
+        whose statistics differ (by more than ``tol`` corpus std in any entry) was made by other
+        feature code or from other clips: retrain with ``warp-physdiff train-evaluator``.
+        """
+        mean = np.asarray(mean, dtype=np.float64).reshape(-1)
+        std = np.asarray(std, dtype=np.float64).reshape(-1)
+        if mean.shape != self.mean.shape or std.shape != self.std.shape:
+            raise ValueError(f"mean, std: expected shape {self.mean.shape}, got {mean.shape}, {std.shape}")
+        d_mean = np.abs(mean - self.mean) / self.std
+        d_std = np.abs(std - self.std) / self.std
+        worst = int(np.argmax(np.maximum(d_mean, d_std)))
+        if max(d_mean[worst], d_std[worst]) > tol:
+            raise ValueError(
+                f"mean, std: the corpus's feature statistics differ from the evaluator's (feature {worst}: "
+                f"mean off by {d_mean[worst]:.3g} std, std by {d_std[worst]:.3g}); the evaluator was trained "
+                "on other features: retrain it with `warp-physdiff train-evaluator --corpus DIR`")
+
     # ------------------------------------------------------------------------------ files
     def save(self, out_dir) -> Path:
         """Write ``config.json``, ``weights.npz`` and ``NOTICE.md`` (data licence) into ``out_dir``."""
