@@ -238,7 +238,10 @@ def test_shipped_evaluator_on_the_corpus():
     corpus = os.environ.get("WARP_PHYSDIFF_CORPUS")
     if not corpus or not (Path(corpus) / "features").is_dir():
         pytest.skip("WARP_PHYSDIFF_CORPUS does not name a corpus with features")
+    from warp_physdiff.metrics.data import load_normalization
+
     ev = Evaluator.load()
+    ev.check_normalization(*load_normalization(corpus))  # the shipped weights match these features
     test = load_corpus_features(corpus, "test")
     text, action = evaluate_tables(ev, test, config=ProtocolConfig(repeats=2))
     assert text.row("real").summary("R-Prec top-3")[0] > 3 * 3 / 32
