@@ -314,3 +314,20 @@ def test_evaluator_refuses_features_it_was_not_trained_on(trained, tmp_path, spl
     assert main(args) == 2
     assert "retrain" in capsys.readouterr().err
     assert main(args + ["--skip-feature-check"]) == 0
+
+
+def test_feature_set_from_a_sampler_batch(splits, trained):
+    _, _, test, _, _ = splits
+    n = 40
+    lengths = test.lengths[:n]
+    x = torch.zeros(n, int(lengths.max()), 263)
+    for i in range(n):
+        x[i, :lengths[i]] = torch.from_numpy(test.features[i])
+    gen = FeatureSet.from_generated(x, torch.as_tensor(lengths), [c[0] for c in test.captions[:n]], test.contents[:n])
+    np.testing.assert_array_equal(gen.features[5], test.features[5])
+    assert gen.captions[3] == [test.captions[3][0]] and gen.contents[3] == test.contents[3]
+    np.testing.assert_allclose(trained.embed_motions(gen.features), trained.embed_motions(test.features[:n]))
+    with pytest.raises(ValueError, match="lengths: expected 40 integers"):
+        FeatureSet.from_generated(x, np.zeros(n, int))
+    with pytest.raises(ValueError, match="captions: expected 40 entries"):
+        FeatureSet.from_generated(x, None, ["a"])

@@ -80,6 +80,32 @@ class FeatureSet:
         """(N,) frames of each motion."""
         return np.array([f.shape[0] for f in self.features], dtype=np.int64)
 
+    @classmethod
+    def from_generated(cls, features, lengths=None, captions: list[str] | None = None,
+                       contents: list[str] | None = None) -> "FeatureSet":
+        """A set of generated motions, as a sampler holds them.
+
+        Args:
+            features: (N, T, 263) raw (not normalised) features at 20 fps, numpy or torch,
+                zero-padded past each motion's length.
+            lengths: (N,) frames of each motion (None: all T).
+            captions: N captions the motions were generated for (None: no text condition).
+            contents: N content labels (None: no label).
+        """
+        x = features.detach().cpu().numpy() if hasattr(features, "detach") else np.asarray(features)
+        if x.ndim != 3 or x.shape[2] != FEATURE_DIM:
+            raise ValueError(f"features: expected shape (N, T, {FEATURE_DIM}), got {x.shape}")
+        n = x.shape[0]
+        lens = np.full(n, x.shape[1]) if lengths is None else np.asarray(
+            lengths.detach().cpu().numpy() if hasattr(lengths, "detach") else lengths).reshape(-1)
+        if lens.shape != (n,) or np.any(lens < 1) or np.any(lens > x.shape[1]):
+            raise ValueError(f"lengths: expected {n} integers in [1, {x.shape[1]}], got {lens!r}")
+        for name, seq in (("captions", captions), ("contents", contents)):
+            if seq is not None and len(seq) != n:
+                raise ValueError(f"{name}: expected {n} entries like features, got {len(seq)}")
+        caps = [[c] if c else [] for c in captions] if captions is not None else [[] for _ in range(n)]
+        return cls([x[i, :int(lens[i])] for i in range(n)], caps, list(contents) if contents is not None else [""] * n)
+
     def subset(self, index) -> "FeatureSet":
         """The motions at ``index`` (a sequence of ints), keeping their groups."""
         idx = [int(i) for i in index]
