@@ -37,10 +37,15 @@ except ImportError:  # pragma: no cover
 
 
 class _Scratch:
-    """Per-substep work arrays of N envs (forces, implicit inertias, ABA intermediates)."""
+    """Per-substep work arrays of N envs (forces, implicit inertias, ABA intermediates).
 
-    def __init__(self, n: int, nb: int, nv: int, device) -> None:
-        z = lambda shape, dtype: wp.zeros(shape, dtype=dtype, device=device)  # noqa: E731
+    With ``requires_grad`` (the differentiable path, one scratch per integration step) every
+    array has a gradient and the scratch also holds the step's body poses and velocities
+    (``body_pos``, ``body_rot``, ``body_vel``), so that no state's fields are written twice on a
+    tape."""
+
+    def __init__(self, n: int, nb: int, nv: int, device, requires_grad: bool = False) -> None:
+        z = lambda shape, dtype: wp.zeros(shape, dtype=dtype, device=device, requires_grad=requires_grad)  # noqa: E731
         self.body_f_ext = z((n, nb), wp.spatial_vector)
         self.body_inertia_ext = z((n, nb), wp.spatial_matrix)
         self.contact_depth = z((n, nb), wp.float32)
@@ -54,6 +59,20 @@ class _Scratch:
         self.u = z((n, nb), wp.vec3)
         self.acc = z((n, nb), wp.spatial_vector)
         self.root_wrench = z((n, 6), wp.float32)
+        if requires_grad:
+            self.body_pos = z((n, nb), wp.vec3)
+            self.body_rot = z((n, nb), wp.quat)
+            self.body_vel = z((n, nb), wp.spatial_vector)
+
+
+def _depth_levels(model: Model) -> list:
+    """Body indices per tree depth 1, 2, ... (the root is depth 0), as int32 Warp arrays."""
+    parent = model.body_parent.numpy()
+    depth = np.zeros(model.num_bodies, dtype=np.int64)
+    for b in range(1, model.num_bodies):  # depth-first order: parents first
+        depth[b] = depth[parent[b]] + 1
+    return [wp.array(np.flatnonzero(depth == d).astype(np.int32), dtype=wp.int32, device=model.device)
+            for d in range(1, int(depth.max()) + 1)]
 
 
 def _as_array(name: str, x, shape: tuple, device: str, allow_batch_shape: bool = False):
@@ -92,10 +111,13 @@ class Simulator:
         bad = b.torch().nonfinite                   # (64,) 1 where an env went NaN
     """
 
-    def __init__(self, model: Model) -> None:
+    def __init__(self, model: Model, requires_grad: bool = False) -> None:
         if not isinstance(model, Model):
             raise ValueError(f"model: expected a Model, got {type(model).__name__}")
+        if not isinstance(requires_grad, bool):
+            raise ValueError(f"requires_grad: expected a bool, got {requires_grad!r}")
         self.model = model
+        self.requires_grad = requires_grad
         self.config = model.config
         self.device = model.device
         n, nb, nv = model.num_envs, model.num_bodies, model.nv
@@ -103,19 +125,23 @@ class Simulator:
         self._substates = [State.zeros(n, nb, self.device) for _ in range(self.config.steps_per_control - 1)]
         self._graphs: dict[tuple[int, int, int], tuple] = {}  # CUDA graph per (state_in, state_out, control)
         self._fd_cache: dict[int, tuple[_Scratch, State]] = {}
+        # the differentiable path: body indices per tree depth level (see step())
+        self._levels = _depth_levels(model) if requires_grad else None
 
     # -- construction -------------------------------------------------------------------------
     def make_state(self) -> State:
-        """A state in the rest pose (root at ``model.rest_height``, at rest), kinematics done."""
-        s = State.zeros(self.model.num_envs, self.model.num_bodies, self.device)
+        """A state in the rest pose (root at ``model.rest_height``, at rest), kinematics done;
+        its arrays require grad when the simulator does."""
+        s = State.zeros(self.model.num_envs, self.model.num_bodies, self.device, requires_grad=self.requires_grad)
         q = np.tile(self.model.rest_q().astype(np.float32), (self.model.num_envs, 1))
         s.q.assign(q)
         self._kinematics(s)
         return s
 
     def make_control(self) -> Control:
-        """Identity joint targets and zero root wrench for every env."""
-        return Control.identity(self.model.num_envs, self.model.num_bodies, self.device)
+        """Identity joint targets and zero root wrench for every env (arrays that require grad
+        when the simulator does)."""
+        return Control.identity(self.model.num_envs, self.model.num_bodies, self.device, requires_grad=self.requires_grad)
 
     # -- state editing ------------------------------------------------------------------------
     def _env_ids(self, envs) -> np.ndarray:
@@ -167,12 +193,22 @@ class Simulator:
     def step(self, state_in: State, state_out: State, control: Control) -> None:
         """Advance every env by one 30 Hz control step (``2 substeps`` integration steps) from
         ``state_in`` to ``state_out`` under ``control`` (held over the step). ``state_in`` is
-        not modified except for its body pose fields, which are recomputed from its ``q, qd``."""
+        not modified except for its body pose fields, which are recomputed from its ``q, qd``.
+
+        Differentiable path (``Simulator(model, requires_grad=True)``): the step may be recorded
+        on a ``wp.Tape``; every integration step gets its own new state and work arrays
+        (allocated per call), the kernels are the tape-safe variants (one launch per tree depth
+        level), ``state_in`` is not modified at all, and no CUDA graph is used. On a tape, pass
+        a new ``state_out`` to every step (a state written twice on a tape has wrong
+        gradients); :func:`warp_physdiff.sim.rollout` does that for torch."""
         self._check_state("state_in", state_in)
         self._check_state("state_out", state_out)
         self._check_control(control)
         if state_in is state_out:
             raise ValueError("state_out: expected a different State than state_in (double buffering)")
+        if self.requires_grad:
+            self._substep_loop_grad(state_in, state_out, control)
+            return
         if self.config.cuda_graph and wp.get_device(self.device).is_cuda:
             key = (id(state_in), id(state_out), id(control))
             entry = self._graphs.get(key)
@@ -205,6 +241,30 @@ class Simulator:
         _dynamics.aba(m, sc, dt, s_in.q, s_in.qd, s_in.body_rot, s_in.body_vel, sc.tau, sc.joint_inertia,
                       sc.body_f_ext, sc.body_inertia_ext, sc.qdd)
         _integrate.integrate(m, dt, s_in.q, s_in.qd, sc.qdd, s_in.nonfinite, s_out.q, s_out.qd, s_out.nonfinite)
+
+    def _substep_loop_grad(self, state_in: State, state_out: State, control: Control) -> None:
+        m = self.model
+        n, nb, nv = m.num_envs, m.num_bodies, m.nv
+        inner = [State.zeros(n, nb, self.device, requires_grad=True) for _ in range(self.config.steps_per_control - 1)]
+        states = [state_in, *inner, state_out]
+        for k in range(self.config.steps_per_control):
+            self._substep_grad(states[k], states[k + 1], control, _Scratch(n, nb, nv, self.device, requires_grad=True))
+        s = state_out
+        _kinematics.kinematics_levels(m, self._levels, s.q, s.qd, s.body_pos, s.body_rot, s.body_vel)
+        _kinematics.world_velocities(s.body_rot, s.body_vel, s.body_quat, s.body_lin_vel, s.body_ang_vel)
+
+    def _substep_grad(self, s_in: State, s_out: State, control: Control, sc: _Scratch) -> None:
+        """``_substep`` with the tape-safe kernels, the step's poses in its own scratch ``sc``."""
+        m, dt, lv = self.model, self.config.dt, self._levels
+        _kinematics.kinematics_levels(m, lv, s_in.q, s_in.qd, sc.body_pos, sc.body_rot, sc.body_vel)
+        _dynamics.body_forces(m, m.gravity, sc.body_rot, control.root_wrench, sc.body_f_ext)
+        if self.config.contact:
+            _contact.ground_contact(m, self.config, dt, sc.body_pos, sc.body_rot, sc.body_vel,
+                                    sc.body_f_ext, sc.body_inertia_ext, sc.contact_depth)
+        _pd.stable_pd(m, dt, s_in.q, s_in.qd, control.joint_target, sc.tau, sc.joint_inertia)
+        _dynamics.aba_levels(m, lv, sc, dt, s_in.q, s_in.qd, sc.body_rot, sc.body_vel, sc.tau, sc.joint_inertia,
+                             sc.body_f_ext, sc.body_inertia_ext, sc.qdd)
+        _integrate.integrate_split(m, dt, s_in.q, s_in.qd, sc.qdd, s_in.nonfinite, s_out.q, s_out.qd, s_out.nonfinite)
 
     def _kinematics(self, s: State) -> None:
         _kinematics.kinematics(self.model, s.q, s.qd, s.body_pos, s.body_rot, s.body_vel, s.body_quat,

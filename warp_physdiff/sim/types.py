@@ -339,18 +339,20 @@ class State:
     _torch: TorchState | None = None
 
     @classmethod
-    def zeros(cls, num_envs: int, num_bodies: int, device) -> "State":
-        n, b = num_envs, num_bodies
+    def zeros(cls, num_envs: int, num_bodies: int, device, requires_grad: bool = False) -> "State":
+        """All-zero arrays (not a valid pose: use :meth:`Simulator.make_state`); with
+        ``requires_grad`` the float arrays have gradients (the differentiable path)."""
+        n, b, g = num_envs, num_bodies, requires_grad
         return cls(
-            q=wp.zeros((n, 7 + 4 * (b - 1)), dtype=wp.float32, device=device),
-            qd=wp.zeros((n, 6 + 3 * (b - 1)), dtype=wp.float32, device=device),
-            body_pos=wp.zeros((n, b), dtype=wp.vec3, device=device),
-            body_quat=wp.zeros((n, b, 4), dtype=wp.float32, device=device),
-            body_lin_vel=wp.zeros((n, b), dtype=wp.vec3, device=device),
-            body_ang_vel=wp.zeros((n, b), dtype=wp.vec3, device=device),
+            q=wp.zeros((n, 7 + 4 * (b - 1)), dtype=wp.float32, device=device, requires_grad=g),
+            qd=wp.zeros((n, 6 + 3 * (b - 1)), dtype=wp.float32, device=device, requires_grad=g),
+            body_pos=wp.zeros((n, b), dtype=wp.vec3, device=device, requires_grad=g),
+            body_quat=wp.zeros((n, b, 4), dtype=wp.float32, device=device, requires_grad=g),
+            body_lin_vel=wp.zeros((n, b), dtype=wp.vec3, device=device, requires_grad=g),
+            body_ang_vel=wp.zeros((n, b), dtype=wp.vec3, device=device, requires_grad=g),
             nonfinite=wp.zeros(n, dtype=wp.int32, device=device),
-            body_rot=wp.zeros((n, b), dtype=wp.quat, device=device),
-            body_vel=wp.zeros((n, b), dtype=wp.spatial_vector, device=device),
+            body_rot=wp.zeros((n, b), dtype=wp.quat, device=device, requires_grad=g),
+            body_vel=wp.zeros((n, b), dtype=wp.spatial_vector, device=device, requires_grad=g),
         )
 
     @property
@@ -409,12 +411,13 @@ class Control:
     _torch: TorchControl | None = None
 
     @classmethod
-    def identity(cls, num_envs: int, num_bodies: int, device) -> "Control":
+    def identity(cls, num_envs: int, num_bodies: int, device, requires_grad: bool = False) -> "Control":
+        """Identity targets, zero wrench; with ``requires_grad`` both arrays have gradients."""
         tgt = np.zeros((num_envs, max(num_bodies - 1, 1), 4), dtype=np.float32)
         tgt[..., 0] = 1.0
         return cls(
-            joint_target=wp.array(tgt, dtype=wp.float32, device=device),
-            root_wrench=wp.zeros((num_envs, 6), dtype=wp.float32, device=device),
+            joint_target=wp.array(tgt, dtype=wp.float32, device=device, requires_grad=requires_grad),
+            root_wrench=wp.zeros((num_envs, 6), dtype=wp.float32, device=device, requires_grad=requires_grad),
         )
 
     def torch(self) -> TorchControl:
