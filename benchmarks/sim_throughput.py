@@ -3,19 +3,25 @@
 Scene: the default humanoid standing on the ground under stable PD toward its rest pose (the
 identity targets), ``SimConfig()`` rates (30 Hz control, ``dt = 1 / (60 substeps)``).
 
-* ours: ``Simulator.step`` on N envs (CPU: 1, 64, 1024; CUDA, when present: also 8192, 32768);
-  one env sample is one 30 Hz control step with its ``2 substeps`` integration steps.
-* MuJoCo: one thread, ``mj_step`` on the identical ``to_mjcf()`` model at the same ``dt`` (Euler
-  integrator), PD with ``kd`` as MuJoCo's (implicit) joint damping and the ``kp`` torque computed
-  in numpy before every physics step; reported with the numpy PD included and for ``mj_step``
-  alone.
+* ours: ``Simulator.step`` on N envs (CPU: 1, 64, 1024, 8192; ``--quick`` up to 1024; CUDA:
+  1 ... 32768), CUDA-graph captured on the GPU; one env sample is one 30 Hz control step with
+  its ``2 substeps`` integration steps (dt = 1/120 s by default).
+* MuJoCo on the identical ``to_mjcf()`` model (Euler), the PD toward the rest pose as passive
+  ball-joint stiffness ``kp`` and damping ``kd``, each engine at the largest of 1/60, 1/120,
+  1/240, 1/480 s that keeps the scene standing for 2 s (found at start and printed): one thread
+  (``mj_step``), ``mujoco.rollout`` with one thread per core, and MuJoCo Warp (``mujoco_warp``,
+  CUDA, one control step captured as a CUDA graph). An engine that is not importable is listed
+  as skipped.
+* Columns: env samples/s, physics steps/s (summed over envs), simulated seconds per wall second
+  (summed over envs), envs that went non-finite.
 
-Usage: ``python benchmarks/sim_throughput.py [--quick] [--device cpu|cuda] [--envs 1 64 ...]``.
+Usage: ``python benchmarks/sim_throughput.py [--quick] [--cuda-only] [--device cpu|cuda:0] [--envs 1 64 ...]``.
 """
 
 from __future__ import annotations
 
 import argparse
+import os
 import time
 
 import numpy as np
@@ -50,79 +56,224 @@ def measure_ours(num_envs: int, device: str, seconds: float, config: SimConfig |
         if elapsed >= seconds:
             break
     samples = steps * num_envs / elapsed
-    return {
-        "sim": f"ours ({device})",
-        "envs": num_envs,
-        "samples_per_s": samples,
-        "physics_steps_per_s": samples * config.steps_per_control,
-        "nonfinite": int(a.nonfinite.numpy().sum()),
-    }
+    return _row(f"ours ({device})", num_envs, config.dt, samples * config.steps_per_control, int(a.nonfinite.numpy().sum()))
 
 
-def measure_mujoco(seconds: float, config: SimConfig | None = None) -> list[dict]:
-    """MuJoCo, one thread, the same scene; rows with and without the numpy PD."""
+def mujoco_model(dt: float):
+    """The identical ``to_mjcf()`` humanoid for MuJoCo at timestep ``dt`` [s] (Euler), with the
+    PD toward the rest pose as MuJoCo passive terms: ``kp`` as ball-joint stiffness (spring to
+    the identity rotation, explicit) and ``kd + damping`` as joint damping (implicit in Euler).
+    The same model runs on MuJoCo, ``mujoco.rollout`` and MuJoCo Warp."""
     import mujoco
 
-    config = config or SimConfig()
-    spec = default_body()
-    m = mujoco.MjModel.from_xml_string(to_mjcf(spec, timestep=config.dt))
-    d = mujoco.MjData(m)
     from warp_physdiff.body import skeleton
 
+    spec = default_body()
+    m = mujoco.MjModel.from_xml_string(to_mjcf(spec, timestep=dt))
     order = skeleton.DFS_TO_SMPL[1:]
-    kp = spec.kp[order][:, None]
-    lim = spec.torque_limit[order][:, None]
-    # kd as MuJoCo joint damping, which its Euler integrator treats implicitly (explicit kd on
-    # the light hands is unstable at this dt); kp explicit
+    m.jnt_stiffness[1:] = spec.kp[order]
     m.dof_damping[6:] = np.repeat(spec.kd[order] + spec.damping[order], 3)
+    return m
+
+
+def _standing_ok(qpos0: np.ndarray, qpos: np.ndarray) -> bool:
+    """Still standing: finite, pelvis within 5 cm of its start height, upright within 0.2 rad."""
+    if not np.all(np.isfinite(qpos)):
+        return False
+    tilt = rot.quat_angle(rot.quat_mul(rot.quat_conj(qpos0[3:7]), qpos[3:7]))
+    return abs(qpos[2] - qpos0[2]) < 0.05 and tilt < 0.2
+
+
+def mujoco_stable_dt(seconds: float = 2.0) -> float:
+    """The largest of 1/60, 1/120, 1/240, 1/480 s at which MuJoCo keeps the scene standing for
+    ``seconds`` (and so does every smaller one of them)."""
+    import mujoco
+
+    ok = None
+    for dt in (1 / 480, 1 / 240, 1 / 120, 1 / 60):
+        m = mujoco_model(dt)
+        d = mujoco.MjData(m)
+        q0 = d.qpos.copy()
+        for _ in range(int(round(seconds / dt))):
+            mujoco.mj_step(m, d)
+        if not _standing_ok(q0, d.qpos):
+            break
+        ok = dt
+    if ok is None:
+        raise RuntimeError("MuJoCo: the standing scene is unstable even at 1/480 s")
+    return ok
+
+
+def ours_stable(config: SimConfig, seconds: float = 2.0) -> bool:
+    """Whether our simulator keeps the scene standing for ``seconds`` at ``config``'s rate."""
+    sim = Simulator(Model.from_spec(default_body(), 1, device="cpu", config=config))
+    a, b = sim.make_state(), sim.make_state()
+    c = sim.make_control()
+    q0 = a.q.numpy()[0].astype(np.float64)
+    for _ in range(int(round(seconds * 30))):
+        sim.step(a, b, c)
+        a, b = b, a
+    return _standing_ok(q0, a.q.numpy()[0].astype(np.float64))
+
+
+def _row(sim: str, envs: int, dt: float, physics_steps_per_s: float, nonfinite: int, note: str = "") -> dict:
+    """A table row from the total physics steps per second over all envs."""
+    per_control = (1.0 / 30.0) / dt
+    return {"sim": sim, "envs": envs, "dt": dt, "samples_per_s": physics_steps_per_s / per_control,
+            "physics_steps_per_s": physics_steps_per_s, "sim_s_per_s": physics_steps_per_s * dt,
+            "nonfinite": nonfinite, "note": note}
+
+
+def measure_mujoco(seconds: float, dt: float) -> list[dict]:
+    """MuJoCo, one thread, ``mj_step`` on one env of :func:`mujoco_model`."""
+    import mujoco
+
+    m = mujoco_model(dt)
+    d = mujoco.MjData(m)
     steps = 0
-    t_step = 0.0
     t0 = time.perf_counter()
     while time.perf_counter() - t0 < seconds:
-        for _ in range(config.steps_per_control):
-            quat = d.qpos[7:].reshape(23, 4)
-            err = rot.quat_to_rotvec(rot.quat_conj(quat))  # target: identity
-            d.qfrc_applied[6:] = np.clip(kp * err, -lim, lim).ravel()
-            s = time.perf_counter()
+        for _ in range(100):
             mujoco.mj_step(m, d)
-            t_step += time.perf_counter() - s
-            steps += 1
+        steps += 100
     elapsed = time.perf_counter() - t0
-    ctrl = steps / config.steps_per_control
-    return [
-        {"sim": "mujoco (1 thread, numpy PD)", "envs": 1, "samples_per_s": ctrl / elapsed,
-         "physics_steps_per_s": steps / elapsed, "nonfinite": int(not np.all(np.isfinite(d.qpos)))},
-        {"sim": "mujoco mj_step only", "envs": 1, "samples_per_s": ctrl / t_step,
-         "physics_steps_per_s": steps / t_step, "nonfinite": int(not np.all(np.isfinite(d.qpos)))},
-    ]
+    return [_row("mujoco (1 thread)", 1, dt, steps / elapsed, int(not np.all(np.isfinite(d.qpos))))]
+
+
+def measure_mujoco_rollout(num_envs: int, seconds: float, dt: float, threads: int) -> dict:
+    """``mujoco.rollout`` of ``num_envs`` envs for one control step at a time on ``threads``
+    threads (one ``MjData`` each), repeated for about ``seconds``."""
+    import mujoco
+    from mujoco import rollout
+
+    m = mujoco_model(dt)
+    datas = [mujoco.MjData(m) for _ in range(threads)]
+    spec = mujoco.mjtState.mjSTATE_FULLPHYSICS
+    state = np.zeros((num_envs, mujoco.mj_stateSize(m, spec)))
+    mujoco.mj_getState(m, datas[0], state[0], spec)
+    state[:] = state[0]
+    nstep = int(round((1.0 / 30.0) / dt))
+    runs = 0
+    with rollout.Rollout(nthread=threads) as r:
+        t0 = time.perf_counter()
+        while True:
+            out, _ = r.rollout([m] * num_envs, datas, state, nstep=nstep)
+            state = out[:, -1]
+            runs += 1
+            elapsed = time.perf_counter() - t0
+            if elapsed >= seconds:
+                break
+    bad = int((~np.all(np.isfinite(state), axis=1)).sum())
+    return _row(f"mujoco.rollout ({threads} threads)", num_envs, dt, runs * nstep * num_envs / elapsed, bad)
+
+
+def measure_mujoco_warp(num_envs: int, seconds: float, dt: float) -> dict:
+    """MuJoCo Warp (``mujoco_warp``) on CUDA: ``mjw.step`` captured as a CUDA graph of one
+    control step."""
+    import mujoco_warp as mjw
+
+    mjm = mujoco_model(dt)
+    m = mjw.put_model(mjm)
+    try:
+        d = mjw.make_data(mjm, nworld=num_envs, nconmax=64 * num_envs, njmax=256 * num_envs)
+    except TypeError:  # releases that size contacts per world
+        d = mjw.make_data(mjm, nworld=num_envs)
+    nstep = int(round((1.0 / 30.0) / dt))
+    mjw.step(m, d)  # compile
+    with wp.ScopedCapture() as capture:
+        for _ in range(nstep):
+            mjw.step(m, d)
+    wp.capture_launch(capture.graph)
+    wp.synchronize()
+    runs = 0
+    t0 = time.perf_counter()
+    while True:
+        for _ in range(5):
+            wp.capture_launch(capture.graph)
+        runs += 5
+        wp.synchronize()
+        elapsed = time.perf_counter() - t0
+        if elapsed >= seconds:
+            break
+    bad = int((~np.all(np.isfinite(d.qpos.numpy()), axis=1)).sum())
+    return _row("mujoco_warp (cuda)", num_envs, dt, runs * nstep * num_envs / elapsed, bad)
+
+
+def _skipped(sim: str, why: str) -> dict:
+    return {"sim": sim, "envs": 0, "dt": float("nan"), "samples_per_s": float("nan"), "physics_steps_per_s": float("nan"),
+            "sim_s_per_s": float("nan"), "nonfinite": 0, "note": f"skipped: {why}"}
 
 
 def print_table(rows: list[dict]) -> None:
-    print(f"{'simulator':32s} {'envs':>7s} {'env samples/s':>15s} {'physics steps/s':>17s} {'NaN envs':>9s}")
+    print(f"{'simulator':32s} {'envs':>6s} {'dt [ms]':>8s} {'env samples/s':>14s} {'physics steps/s':>16s} "
+          f"{'sim s / wall s':>15s} {'NaN envs':>9s}")
     for r in rows:
-        print(f"{r['sim']:32s} {r['envs']:7d} {r['samples_per_s']:15.1f} {r['physics_steps_per_s']:17.1f} {r['nonfinite']:9d}")
+        if r["note"].startswith("skipped"):
+            print(f"{r['sim']:32s} {r['note']}")
+            continue
+        print(f"{r['sim']:32s} {r['envs']:6d} {1000 * r['dt']:8.3f} {r['samples_per_s']:14.1f} "
+              f"{r['physics_steps_per_s']:16.1f} {r['sim_s_per_s']:15.1f} {r['nonfinite']:9d} {r['note']}")
 
 
 def main(argv=None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--quick", action="store_true", help="short runs (0.5 s each)")
-    parser.add_argument("--device", default=None, help="Warp device; default: cpu, plus cuda when present")
+    parser.add_argument("--quick", action="store_true", help="short runs (0.5 s each), CPU sizes up to 1024 envs")
+    parser.add_argument("--device", default=None, help="Warp device for ours; default: cpu, plus cuda when present")
+    parser.add_argument("--cuda-only", action="store_true", help="only the GPU engines (ours on cuda:0, MuJoCo Warp)")
     parser.add_argument("--envs", type=int, nargs="*", default=None, help="env counts (default per device)")
     parser.add_argument("--seconds", type=float, default=3.0, help="wall time per measurement [s]")
+    parser.add_argument("--threads", type=int, default=None, help="mujoco.rollout threads (default: all cores)")
     args = parser.parse_args(argv)
     wp.config.quiet = True
     wp.init()
     seconds = 0.5 if args.quick else args.seconds
-    devices = [args.device] if args.device else (["cpu", "cuda:0"] if wp.is_cuda_available() else ["cpu"])
+    cuda = wp.is_cuda_available()
+    if args.cuda_only:
+        if not cuda:
+            print("--cuda-only: no CUDA device")
+            return 1
+        devices = ["cuda:0"]
+    else:
+        devices = [args.device] if args.device else (["cpu", "cuda:0"] if cuda else ["cpu"])
     cfg = SimConfig()
-    print(f"SimConfig: substeps={cfg.substeps}, dt={cfg.dt:.6f} s, {cfg.steps_per_control} physics steps per 30 Hz control step")
-    rows = measure_mujoco(seconds, cfg)
+    rows: list[dict] = []
+    mj_dt = None
+    try:
+        import mujoco  # noqa: F401
+
+        mj_dt = mujoco_stable_dt()
+    except ImportError:
+        rows.append(_skipped("mujoco", "not importable"))
+    ok = ours_stable(cfg)
+    print(f"ours: SimConfig substeps={cfg.substeps}, dt={1000 * cfg.dt:.3f} ms ({cfg.steps_per_control} physics steps "
+          f"per 30 Hz control step), standing 2 s: {'stable' if ok else 'UNSTABLE'}")
+    if mj_dt is not None:
+        print(f"MuJoCo (Euler, same MJCF, PD as passive stiffness/damping): largest stable dt of "
+              f"1/60, 1/120, 1/240, 1/480 s: {1000 * mj_dt:.3f} ms; MuJoCo Warp runs the same model at it")
+    cpu_counts = [1, 64, 1024] if args.quick else [1, 64, 1024, 8192]
+    gpu_counts = [1, 64, 1024, 8192, 32768]
+    if mj_dt is not None and not args.cuda_only:
+        rows += measure_mujoco(seconds, mj_dt)
+        threads = args.threads or (os.cpu_count() or 1)
+        for n in (args.envs or cpu_counts):
+            rows.append(measure_mujoco_rollout(n, seconds, mj_dt, threads))
     for dev in devices:
-        counts = args.envs or ([1, 64, 1024] if dev == "cpu" else [1, 64, 1024, 8192, 32768])
-        if args.quick and dev == "cpu":
-            counts = [n for n in counts if n <= 1024]
+        counts = args.envs or (cpu_counts if dev == "cpu" else gpu_counts)
         for n in counts:
             rows.append(measure_ours(n, dev, seconds, cfg))
+    if cuda and mj_dt is not None:
+        try:
+            import mujoco_warp  # noqa: F401
+        except ImportError as exc:
+            rows.append(_skipped("mujoco_warp (cuda)", f"not importable ({exc})"))
+        else:
+            for n in (args.envs or gpu_counts):
+                try:
+                    rows.append(measure_mujoco_warp(n, seconds, mj_dt))
+                except Exception as exc:  # a failed size is reported, not fatal
+                    rows.append(_skipped(f"mujoco_warp (cuda) {n} envs", f"failed: {type(exc).__name__}: {exc}"))
+    elif not cuda:
+        rows.append(_skipped("mujoco_warp (cuda)", "no CUDA device"))
     print_table(rows)
     return 0
 
