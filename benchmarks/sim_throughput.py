@@ -174,10 +174,9 @@ def measure_mujoco_warp(num_envs: int, seconds: float, dt: float) -> dict:
 
     mjm = mujoco_model(dt)
     m = mjw.put_model(mjm)
-    try:
-        d = mjw.make_data(mjm, nworld=num_envs, nconmax=64 * num_envs, njmax=256 * num_envs)
-    except TypeError:  # releases that size contacts per world
-        d = mjw.make_data(mjm, nworld=num_envs)
+    # per world: up to 64 contacts (the four foot boxes on the plane need 16 to 32) and 256
+    # constraint rows (4 per pyramidal contact), above MuJoCo Warp's defaults (48, 64)
+    d = mjw.make_data(mjm, nworld=num_envs, nconmax=64, njmax=256)
     nstep = int(round((1.0 / 30.0) / dt))
     mjw.step(m, d)  # compile
     with wp.ScopedCapture() as capture:
