@@ -65,32 +65,34 @@ def _ground_contact(
     deepest = float(0.0)
     start = body_point_start[b]
     count = body_point_count[b]
-    # a loop of constant trip count (unrolled by Warp), so that its adjoint is exact
+    # a loop of constant trip count (unrolled by Warp), so that its adjoint is exact; the
+    # iterations past the body's point count do nothing
     for k in range(MAX_POINTS_PER_BODY):
-        pt = start + wp.max(wp.min(k, count - 1), 0)
-        r = point_radius[pt]
-        # contact point: the sphere's lowest point, in body coordinates
-        p_w = origin + wp.quat_rotate(rot, point_pos[pt]) - wp.vec3(0.0, 0.0, r)
-        depth = ground_height - p_w[2]
-        if k < count and depth > 0.0:
-            rb = wp.quat_rotate_inv(rot, p_w - origin)
-            v_w = wp.quat_rotate(rot, v_b + wp.cross(w_b, rb))
-            m_n = damping * dt + stiffness * dt * dt
-            fn = stiffness * depth - (damping + stiffness * dt) * v_w[2]
-            deepest = wp.max(deepest, depth)
-            mu = point_mu[pt]
-            vt = wp.vec3(v_w[0], v_w[1], 0.0)
-            speed = wp.length(vt)
-            c_t = mu * wp.max(fn, 0.0) / wp.max(speed, vel_eps)
-            ft = vt * (-c_t)
-            m_t = c_t * dt
-            f_w = wp.vec3(ft[0], ft[1], fn)
-            f_local = wp.quat_rotate_inv(rot, f_w)
-            f_sum = f_sum + wp.spatial_vector(wp.cross(rb, f_local), f_local)
-            m_w = wp.mat33(m_t, 0.0, 0.0, 0.0, m_t, 0.0, 0.0, 0.0, m_n)
-            rm = wp.quat_to_matrix(rot)
-            m_local = wp.transpose(rm) * m_w * rm
-            i_sum = i_sum + point_inertia(m_local, rb)
+        if k < count:
+            pt = start + k
+            r = point_radius[pt]
+            # contact point: the sphere's lowest point, in body coordinates
+            p_w = origin + wp.quat_rotate(rot, point_pos[pt]) - wp.vec3(0.0, 0.0, r)
+            depth = ground_height - p_w[2]
+            if depth > 0.0:
+                rb = wp.quat_rotate_inv(rot, p_w - origin)
+                v_w = wp.quat_rotate(rot, v_b + wp.cross(w_b, rb))
+                m_n = damping * dt + stiffness * dt * dt
+                fn = stiffness * depth - (damping + stiffness * dt) * v_w[2]
+                deepest = wp.max(deepest, depth)
+                mu = point_mu[pt]
+                vt = wp.vec3(v_w[0], v_w[1], 0.0)
+                speed = wp.length(vt)
+                c_t = mu * wp.max(fn, 0.0) / wp.max(speed, vel_eps)
+                ft = vt * (-c_t)
+                m_t = c_t * dt
+                f_w = wp.vec3(ft[0], ft[1], fn)
+                f_local = wp.quat_rotate_inv(rot, f_w)
+                f_sum = f_sum + wp.spatial_vector(wp.cross(rb, f_local), f_local)
+                m_w = wp.mat33(m_t, 0.0, 0.0, 0.0, m_t, 0.0, 0.0, 0.0, m_n)
+                rm = wp.quat_to_matrix(rot)
+                m_local = wp.transpose(rm) * m_w * rm
+                i_sum = i_sum + point_inertia(m_local, rb)
     body_f_ext_out[env, b] += f_sum
     body_inertia_ext_out[env, b] = i_sum
     contact_depth_out[env, b] = deepest
