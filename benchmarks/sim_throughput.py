@@ -5,7 +5,9 @@ identity targets), ``SimConfig()`` rates (30 Hz control, ``dt = 1 / (60 substeps
 
 * ours: ``Simulator.step`` on N envs (CPU: 1, 64, 1024, 8192; ``--quick`` up to 1024; CUDA:
   1 ... 32768), CUDA-graph captured on the GPU; one env sample is one 30 Hz control step with
-  its ``2 substeps`` integration steps (dt = 1/120 s by default).
+  its ``2 substeps`` integration steps (dt = 1/120 s by default). On CUDA both kernel layouts
+  are measured (``SimConfig.kernel_layout``: "fused", one thread per env; "levels", one
+  launch per tree depth level).
 * MuJoCo on the identical ``to_mjcf()`` model (Euler), the PD toward the rest pose as passive
   ball-joint stiffness ``kp`` and damping ``kd``, each engine at the largest of 1/60, 1/120,
   1/240, 1/480 s that keeps the scene standing for 2 s (found at start and printed): one thread
@@ -56,7 +58,8 @@ def measure_ours(num_envs: int, device: str, seconds: float, config: SimConfig |
         if elapsed >= seconds:
             break
     samples = steps * num_envs / elapsed
-    return _row(f"ours ({device})", num_envs, config.dt, samples * config.steps_per_control, int(a.nonfinite.numpy().sum()))
+    layout = "" if config.kernel_layout == "fused" else f", {config.kernel_layout}"
+    return _row(f"ours ({device}{layout})", num_envs, config.dt, samples * config.steps_per_control, int(a.nonfinite.numpy().sum()))
 
 
 def mujoco_model(dt: float):
@@ -260,6 +263,9 @@ def main(argv=None) -> int:
         counts = args.envs or (cpu_counts if dev == "cpu" else gpu_counts)
         for n in counts:
             rows.append(measure_ours(n, dev, seconds, cfg))
+        if dev != "cpu":  # the per-level kernels: more threads per env, more launches
+            for n in counts:
+                rows.append(measure_ours(n, dev, seconds, SimConfig(kernel_layout="levels")))
     if cuda and mj_dt is not None:
         try:
             import mujoco_warp  # noqa: F401

@@ -55,15 +55,18 @@ def sims():
 
 
 def test_differentiable_path_matches_the_fast_path():
+    """The fused kernels, the per-level kernels (``kernel_layout="levels"``) and the
+    differentiable path give the same rollout."""
     cfg = SimConfig()
     model = Model.from_spec(default_body(), 3, "cpu", cfg)
+    levels = Simulator(Model.from_spec(default_body(), 3, "cpu", SimConfig(kernel_layout="levels")))
     fast, diff = Simulator(model), Simulator(model, requires_grad=True)
     rng = np.random.default_rng(0)
     q = np.tile(model.rest_q(), (3, 1))
     q[:, 2] += np.array([0.0, 0.05, -0.003])
     qd = rng.normal(size=(3, model.nv)) * 0.3
     out = []
-    for sim in (fast, diff):
+    for sim in (fast, diff, levels):
         a = sim.make_state()
         sim.reset(a, np.arange(3), q, qd)
         c = sim.make_control()
@@ -74,8 +77,11 @@ def test_differentiable_path_matches_the_fast_path():
         out.append(a.numpy())
     # the same arithmetic in another order (per-level launches, atomic sums): float32 rounding,
     # amplified by the stiff default contact of the env pressed into the ground
-    for key in ("q", "qd", "body_pos", "body_quat", "body_lin_vel", "body_ang_vel", "nonfinite"):
-        np.testing.assert_allclose(out[1][key], out[0][key], atol=1e-3 * max(np.abs(out[0][key]).max(), 1e-3), err_msg=key)
+    for other in out[1:]:
+        for key in ("q", "qd", "body_pos", "body_quat", "body_lin_vel", "body_ang_vel", "nonfinite"):
+            np.testing.assert_allclose(other[key], out[0][key], atol=1e-3 * max(np.abs(out[0][key]).max(), 1e-3), err_msg=key)
+    with pytest.raises(ValueError, match="kernel_layout"):
+        SimConfig(kernel_layout="per-body")
 
 
 @pytest.mark.parametrize("regime", list(REGIMES))

@@ -126,7 +126,7 @@ class Simulator:
         self._graphs: dict[tuple[int, int, int], tuple] = {}  # CUDA graph per (state_in, state_out, control)
         self._fd_cache: dict[int, tuple[_Scratch, State]] = {}
         # the differentiable path: body indices per tree depth level (see step())
-        self._levels = _depth_levels(model) if requires_grad else None
+        self._levels = _depth_levels(model) if requires_grad or self.config.kernel_layout == "levels" else None
 
     # -- construction -------------------------------------------------------------------------
     def make_state(self) -> State:
@@ -231,6 +231,9 @@ class Simulator:
         self._kinematics(state_out)
 
     def _substep(self, s_in: State, s_out: State, control: Control) -> None:
+        if self._levels is not None:
+            self._substep_levels(s_in, s_out, control)
+            return
         m, sc, dt = self.model, self._scratch, self.config.dt
         self._kinematics(s_in)
         _dynamics.body_forces(m, m.gravity, s_in.body_rot, control.root_wrench, sc.body_f_ext)
@@ -241,6 +244,20 @@ class Simulator:
         _dynamics.aba(m, sc, dt, s_in.q, s_in.qd, s_in.body_rot, s_in.body_vel, sc.tau, sc.joint_inertia,
                       sc.body_f_ext, sc.body_inertia_ext, sc.qdd)
         _integrate.integrate(m, dt, s_in.q, s_in.qd, sc.qdd, s_in.nonfinite, s_out.q, s_out.qd, s_out.nonfinite)
+
+    def _substep_levels(self, s_in: State, s_out: State, control: Control) -> None:
+        """``_substep`` with the per-level kernels (``SimConfig.kernel_layout == "levels"``)."""
+        m, sc, dt, lv = self.model, self._scratch, self.config.dt, self._levels
+        _kinematics.kinematics_levels(m, lv, s_in.q, s_in.qd, s_in.body_pos, s_in.body_rot, s_in.body_vel)
+        _kinematics.world_velocities(s_in.body_rot, s_in.body_vel, s_in.body_quat, s_in.body_lin_vel, s_in.body_ang_vel)
+        _dynamics.body_forces(m, m.gravity, s_in.body_rot, control.root_wrench, sc.body_f_ext)
+        if self.config.contact:
+            _contact.ground_contact(m, self.config, dt, s_in.body_pos, s_in.body_rot, s_in.body_vel,
+                                    sc.body_f_ext, sc.body_inertia_ext, sc.contact_depth)
+        _pd.stable_pd(m, dt, s_in.q, s_in.qd, control.joint_target, sc.tau, sc.joint_inertia)
+        _dynamics.aba_levels(m, lv, sc, dt, s_in.q, s_in.qd, s_in.body_rot, s_in.body_vel, sc.tau, sc.joint_inertia,
+                             sc.body_f_ext, sc.body_inertia_ext, sc.qdd)
+        _integrate.integrate_split(m, dt, s_in.q, s_in.qd, sc.qdd, s_in.nonfinite, s_out.q, s_out.qd, s_out.nonfinite)
 
     def _substep_loop_grad(self, state_in: State, state_out: State, control: Control) -> None:
         m = self.model

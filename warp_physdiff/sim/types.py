@@ -43,6 +43,11 @@ class SimConfig:
         friction_vel_eps: tangential speed below which Coulomb friction becomes viscous [m/s].
         ground_height: height of the ground plane [m].
         cuda_graph: on CUDA, capture the substep loop of :meth:`Simulator.step` as a CUDA graph.
+        kernel_layout: "fused" (kinematics, ABA and integration one thread per env, one launch
+            each; fastest on CPU) or "levels" (one launch per tree depth level with a thread per
+            env and body, the differentiable path's kernels; more threads for GPUs). Same
+            dynamics up to float32 rounding. ``Simulator(requires_grad=True)`` always uses
+            "levels".
     """
 
     substeps: int = 2
@@ -53,6 +58,7 @@ class SimConfig:
     friction_vel_eps: float = 0.01
     ground_height: float = 0.0
     cuda_graph: bool = True
+    kernel_layout: str = "fused"
 
     def __post_init__(self) -> None:
         if not (isinstance(self.substeps, (int, np.integer)) and self.substeps >= 1):
@@ -63,6 +69,8 @@ class SimConfig:
             v = getattr(self, name)
             if not (np.isfinite(v) and v >= 0):
                 raise ValueError(f"SimConfig.{name}: expected a non-negative number, got {v!r}")
+        if self.kernel_layout not in ("fused", "levels"):
+            raise ValueError(f"SimConfig.kernel_layout: expected 'fused' or 'levels', got {self.kernel_layout!r}")
         if self.friction_vel_eps <= 0:
             raise ValueError(f"SimConfig.friction_vel_eps: expected a positive speed, got {self.friction_vel_eps!r}")
 
