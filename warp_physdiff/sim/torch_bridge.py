@@ -26,6 +26,7 @@ integration step's state and work arrays with their gradients (``docs/sim.md``, 
 
 from __future__ import annotations
 
+import contextlib
 from dataclasses import dataclass
 
 import torch
@@ -69,9 +70,22 @@ def _input(x: torch.Tensor) -> wp.array:
     return wp.from_torch(x.detach().to(torch.float32).contiguous().clone(), requires_grad=True)
 
 
+def _on_torch_stream(device: str):
+    """On CUDA, run Warp's launches on torch's current stream (ordered with torch's work, no
+    host sync); on CPU nothing to do."""
+    if wp.get_device(device).is_cuda:
+        return wp.ScopedStream(wp.stream_from_torch(torch.cuda.current_stream(torch.device(device))))
+    return contextlib.nullcontext()
+
+
 class _Rollout(torch.autograd.Function):
     @staticmethod
     def forward(ctx, sim: Simulator, q0, qd0, joint_target, root_wrench):
+        with _on_torch_stream(sim.device):
+            return _Rollout._forward(ctx, sim, q0, qd0, joint_target, root_wrench)
+
+    @staticmethod
+    def _forward(ctx, sim: Simulator, q0, qd0, joint_target, root_wrench):
         m = sim.model
         n, nb = m.num_envs, m.num_bodies
         steps = joint_target.shape[0]
@@ -88,6 +102,7 @@ class _Rollout(torch.autograd.Function):
                 sim.step(states[-1], out, control)
                 states.append(out)
         ctx.sim_tape = tape
+        ctx.sim_device = sim.device
         ctx.sim_arrays = (q0_w, qd0_w, tgt_w, wrench_w, states)
         q = torch.stack([wp.to_torch(x.q) for x in states[1:]])
         qd = torch.stack([wp.to_torch(x.qd) for x in states[1:]])
@@ -96,6 +111,11 @@ class _Rollout(torch.autograd.Function):
 
     @staticmethod
     def backward(ctx, grad_q, grad_qd, grad_pos):
+        with _on_torch_stream(ctx.sim_device):
+            return _Rollout._backward(ctx, grad_q, grad_qd, grad_pos)
+
+    @staticmethod
+    def _backward(ctx, grad_q, grad_qd, grad_pos):
         q0_w, qd0_w, tgt_w, wrench_w, states = ctx.sim_arrays
         for t, s in enumerate(states[1:]):
             for arr, g in ((s.q, grad_q), (s.qd, grad_qd), (s.body_pos, grad_pos)):
