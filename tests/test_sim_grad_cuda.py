@@ -44,3 +44,17 @@ def test_cuda_gradients_match_cpu(config):
         scale = np.abs(c).max()
         print(name, "max |cpu - cuda| / max |cpu|:", np.abs(c - g).max() / scale)
         np.testing.assert_allclose(g, c, atol=1e-3 * scale, err_msg=name)
+
+
+def test_levels_layout_with_cuda_graph_matches_cpu():
+    import sys
+
+    from conftest import REPO
+
+    sys.path.insert(0, str(REPO / "benchmarks"))
+    from gpu_check import rollout as gpu_rollout
+
+    cpu = gpu_rollout("cpu", SimConfig(), 1)
+    gpu = gpu_rollout("cuda:0", SimConfig(kernel_layout="levels", cuda_graph=True), 1)
+    print("levels layout, CUDA graph vs CPU fused: max|dq| after 1 control step", np.abs(cpu[0] - gpu[0]).max())
+    assert np.abs(cpu[0] - gpu[0]).max() < 1e-4
