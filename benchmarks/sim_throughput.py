@@ -170,35 +170,47 @@ def measure_mujoco_rollout(num_envs: int, seconds: float, dt: float, threads: in
     return _row(f"mujoco.rollout ({threads} threads)", num_envs, dt, runs * nstep * num_envs / elapsed, bad)
 
 
-def measure_mujoco_warp(num_envs: int, seconds: float, dt: float) -> dict:
-    """MuJoCo Warp (``mujoco_warp``) on CUDA: ``mjw.step`` captured as a CUDA graph of one
-    control step."""
+def measure_mujoco_warp(num_envs: int, seconds: float, dt: float, device: str = "cuda:0") -> dict:
+    """MuJoCo Warp (``mujoco_warp``): ``mjw.step`` of one control step, captured as a CUDA graph
+    on CUDA (plain launches on CPU, to check this code path without a GPU)."""
     import mujoco_warp as mjw
 
     mjm = mujoco_model(dt)
+    with wp.ScopedDevice(device):
+        return _measure_mujoco_warp(mjw, mjm, num_envs, seconds, dt, device)
+
+
+def _measure_mujoco_warp(mjw, mjm, num_envs: int, seconds: float, dt: float, device: str) -> dict:
     m = mjw.put_model(mjm)
     # per world: up to 64 contacts (the four foot boxes on the plane need 16 to 32) and 256
     # constraint rows (4 per pyramidal contact), above MuJoCo Warp's defaults (48, 64)
     d = mjw.make_data(mjm, nworld=num_envs, nconmax=64, njmax=256)
     nstep = int(round((1.0 / 30.0) / dt))
     mjw.step(m, d)  # compile
-    with wp.ScopedCapture() as capture:
-        for _ in range(nstep):
-            mjw.step(m, d)
-    wp.capture_launch(capture.graph)
+    if wp.get_device(device).is_cuda:
+        with wp.ScopedCapture() as capture:
+            for _ in range(nstep):
+                mjw.step(m, d)
+        control_step = lambda: wp.capture_launch(capture.graph)  # noqa: E731
+    else:
+        def control_step():
+            for _ in range(nstep):
+                mjw.step(m, d)
+    control_step()
     wp.synchronize()
     runs = 0
     t0 = time.perf_counter()
     while True:
         for _ in range(5):
-            wp.capture_launch(capture.graph)
+            control_step()
         runs += 5
         wp.synchronize()
         elapsed = time.perf_counter() - t0
         if elapsed >= seconds:
             break
     bad = int((~np.all(np.isfinite(d.qpos.numpy()), axis=1)).sum())
-    return _row("mujoco_warp (cuda)", num_envs, dt, runs * nstep * num_envs / elapsed, bad)
+    name = "cuda" if wp.get_device(device).is_cuda else device
+    return _row(f"mujoco_warp ({name})", num_envs, dt, runs * nstep * num_envs / elapsed, bad)
 
 
 def _skipped(sim: str, why: str) -> dict:

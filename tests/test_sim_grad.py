@@ -108,15 +108,22 @@ def test_tape_root_height_wrt_initial_root_velocity(sims, regime):
     seed[0, 2] = 1.0
     tape.backward(grads={last.q: wp.array(seed, device="cpu")})
     grad = first.qd.grad.numpy()[0, :6].copy()
-    h = 1e-2
-    fd = []
-    for i in range(6):
-        p, m = qd0.copy(), qd0.copy()
-        p[i] += h
-        m[i] -= h
-        fd.append((final_height(p)[2].q.numpy()[0, 2] - final_height(m)[2].q.numpy()[0, 2]) / (2 * h))
-    print(regime, "d z / d root velocity: tape", grad, "fd", np.array(fd))
-    _close(grad, fd)
+    def fd(h):
+        out = []
+        for i in range(6):
+            p, m = qd0.copy(), qd0.copy()
+            p[i] += h
+            m[i] -= h
+            out.append((final_height(p)[2].q.numpy()[0, 2] - final_height(m)[2].q.numpy()[0, 2]) / (2 * h))
+        return np.array(out)
+
+    fd_h, fd_h3 = fd(1e-2), fd(1e-2 / 3)
+    print(regime, "d z / d root velocity: tape", grad, "fd (h = 1e-2)", fd_h, "fd (h / 3)", fd_h3)
+    # smooth over the step: a third of it gives the same derivative, up to the float32 rounding
+    # of the height (about 1 m) divided by the smaller step
+    noise = 2 * np.spacing(np.float32(1.0)) / (2 * 1e-2 / 3)
+    np.testing.assert_allclose(fd_h3, fd_h, rtol=0.02, atol=noise)
+    _close(grad, fd_h)
 
 
 def _targets(theta: torch.Tensor, joint: int) -> torch.Tensor:
