@@ -17,7 +17,8 @@ identity targets), ``SimConfig()`` rates (30 Hz control, ``dt = 1 / (60 substeps
 * Columns: env samples/s, physics steps/s (summed over envs), simulated seconds per wall second
   (summed over envs), envs that went non-finite.
 
-Usage: ``python benchmarks/sim_throughput.py [--quick] [--cuda-only] [--device cpu|cuda:0] [--envs 1 64 ...]``.
+Usage: ``python benchmarks/sim_throughput.py [--quick] [--cuda-only] [--device cpu|cuda:0] [--envs 1 64 ...]
+[--engines ours mujoco mujoco_warp]``.
 """
 
 from __future__ import annotations
@@ -237,6 +238,8 @@ def main(argv=None) -> int:
     parser.add_argument("--envs", type=int, nargs="*", default=None, help="env counts (default per device)")
     parser.add_argument("--seconds", type=float, default=3.0, help="wall time per measurement [s]")
     parser.add_argument("--threads", type=int, default=None, help="mujoco.rollout threads (default: all cores)")
+    parser.add_argument("--engines", nargs="*", default=["ours", "mujoco", "mujoco_warp"],
+                        choices=["ours", "mujoco", "mujoco_warp"], help="engines to measure (default: all)")
     args = parser.parse_args(argv)
     wp.config.quiet = True
     wp.init()
@@ -266,19 +269,21 @@ def main(argv=None) -> int:
               f"1/60, 1/120, 1/240, 1/480 s: {1000 * mj_dt:.3f} ms; MuJoCo Warp runs the same model at it")
     cpu_counts = [1, 64, 1024] if args.quick else [1, 64, 1024, 8192]
     gpu_counts = [1, 64, 1024, 8192, 32768]
-    if mj_dt is not None and not args.cuda_only:
+    if mj_dt is not None and not args.cuda_only and "mujoco" in args.engines:
         rows += measure_mujoco(seconds, mj_dt)
         threads = args.threads or (os.cpu_count() or 1)
         for n in (args.envs or cpu_counts):
             rows.append(measure_mujoco_rollout(n, seconds, mj_dt, threads))
-    for dev in devices:
+    for dev in devices if "ours" in args.engines else []:
         counts = args.envs or (cpu_counts if dev == "cpu" else gpu_counts)
         for n in counts:
             rows.append(measure_ours(n, dev, seconds, cfg))
         if dev != "cpu":  # the per-level kernels: more threads per env, more launches
             for n in counts:
                 rows.append(measure_ours(n, dev, seconds, SimConfig(kernel_layout="levels")))
-    if cuda and mj_dt is not None:
+    if "mujoco_warp" not in args.engines:
+        pass
+    elif cuda and mj_dt is not None:
         try:
             import mujoco_warp  # noqa: F401
         except ImportError as exc:
