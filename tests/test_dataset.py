@@ -54,6 +54,13 @@ def test_prepare_corpus(sources, tmp_path):
         assert m.meta["content"] == cl["content"]
     # the cyclic DeepMimic walk is looped to the configured length
     assert clips["deepmimic_walk"]["num_frames"] >= 6 * 30
+    # the 20 fps HumanML3D stage ran inside the build
+    meta = json.loads((out / "features" / "meta.json").read_text())
+    assert meta["fps"] == 20 and meta["dim"] == 263
+    for cid, cl in clips.items():
+        if cid not in meta.get("skipped", []):
+            f = np.load(out / "features" / f"{cid}.npy")
+            assert f.shape == ((cl["num_frames"] - 1) * 2 // 3, 263)  # (20 fps frames) - 1
     # a mirrored motion is the reflection of its source
     a = Motion.load(out / c["motion"])
     b = Motion.load(out / mc["motion"])

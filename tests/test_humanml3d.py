@@ -3,6 +3,8 @@
 import json
 
 import numpy as np
+
+from warp_physdiff.motion.ops import resample
 import pytest
 import torch
 
@@ -14,7 +16,7 @@ from warp_physdiff.motion.motion import Motion
 
 
 def _feats(m, **kw):
-    m20 = h.resample_motion(m, 20.0)
+    m20 = resample(m, 20.0)
     f, c = h.joints_to_features(m20.joints, m20.joint_quat, h.FeatureConfig(**kw))
     return m20, f, c
 
@@ -133,7 +135,7 @@ def test_stats_group_std_and_normalize():
 
 
 def test_bad_input_raises():
-    m20 = h.resample_motion(gait(), 20.0)
+    m20 = resample(gait(), 20.0)
     joints = m20.joints.copy()
     joints[5, 3, 1] = np.nan
     with pytest.raises(ValueError, match=r"joints.*frame 5"):
@@ -155,7 +157,7 @@ def test_bad_input_raises():
 
 def test_resample_slerp():
     m = gait(T=31, fps=30.0)
-    r = h.resample_motion(m, 20.0)
+    r = resample(m, 20.0)
     assert r.num_frames == 21 and r.fps == 20.0
     np.testing.assert_allclose(r.root_pos[2], m.root_pos[3])  # t = 0.1 s
     np.testing.assert_allclose(r.root_pos[1], 0.5 * (m.root_pos[1] + m.root_pos[2]))

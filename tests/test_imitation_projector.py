@@ -10,7 +10,8 @@ import torch
 
 from test_imitation_env import _still, _walk
 from warp_physdiff.cli import main
-from warp_physdiff.imitation.projector import PhysicsProjector, resample_motion
+from warp_physdiff.imitation.projector import PhysicsProjector
+from warp_physdiff.motion.ops import resample as resample_motion
 from warp_physdiff.motion import rotations as rot
 from warp_physdiff.motion.motion import Motion
 from warp_physdiff.policy import ActorCritic

@@ -1,4 +1,4 @@
-"""``warp-physdiff prepare-data``: build the motion corpus (SMPL motions at 30 fps, splits, captions)."""
+"""``warp-physdiff prepare-data``: build the motion corpus (SMPL motions at 30 fps, splits, captions, 20 fps features)."""
 
 from __future__ import annotations
 
@@ -42,6 +42,8 @@ def register(sub) -> None:
     p.add_argument("--seed", type=int, default=d.seed, help="seed of the deterministic splits")
     p.add_argument("--overwrite", action="store_true", help="replace an existing output folder")
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
+    p.add_argument("--no-features", action="store_true",
+                   help="skip the 20 fps HumanML3D features (warp-physdiff prepare-features adds them later)")
     p.set_defaults(func=run)
 
 
@@ -59,7 +61,8 @@ def run(args: argparse.Namespace) -> int:
     cfg = CorpusConfig(out=args.out, bandai=None if args.no_bandai else bandai,
                        deepmimic=None if args.no_deepmimic else deepmimic, bvh_dir=args.bvh_dir, fps=args.fps,
                        mirror=not args.no_mirror, ik_iterations=args.ik_iterations, workers=args.workers,
-                       limit=args.limit, seed=args.seed, overwrite=args.overwrite, progress=not args.no_progress)
+                       limit=args.limit, seed=args.seed, overwrite=args.overwrite, progress=not args.no_progress,
+                       features=not args.no_features)
     # a terminated build (SIGTERM) unwinds like an error, so its temporary folder is removed
     previous = signal.signal(signal.SIGTERM, _raise_exit)
     try:
@@ -68,9 +71,4 @@ def run(args: argparse.Namespace) -> int:
         signal.signal(signal.SIGTERM, previous)
     print((out / "stats.md").read_text().split("## split x source")[0].strip())
     print(f"wrote {out}")
-    # ------------------------------------------------------------------------------------------
-    # HumanML3D feature stage (20 fps, 263-d) — wired by the integration, not part of this module:
-    #     from ..motion.humanml3d import build_corpus_features
-    #     build_corpus_features(out)
-    # ------------------------------------------------------------------------------------------
     return 0

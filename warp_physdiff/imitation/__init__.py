@@ -6,7 +6,7 @@ See ``docs/imitation.md``.
 from .env import ACT_DIM, ImitationEnv, ImitationEnvConfig
 from .library import MotionLibrary, ReferenceFrames, hash_uniform, load_corpus_motions
 from .observation import imitation_observation, observation_dim
-from .projector import PhysicsProjector, ProjectionResult, ProjectorConfig, resample_motion
+from .projector import PhysicsProjector, ProjectionResult, ProjectorConfig
 from .reward import RewardConfig, imitation_reward, rotation_angle_sq
 from .training import train_imitation
 
@@ -16,5 +16,5 @@ __all__ = [
     "imitation_observation", "observation_dim",
     "ImitationEnv", "ImitationEnvConfig", "ACT_DIM",
     "train_imitation",
-    "PhysicsProjector", "ProjectorConfig", "ProjectionResult", "resample_motion",
+    "PhysicsProjector", "ProjectorConfig", "ProjectionResult",
 ]

@@ -29,12 +29,13 @@ from ..body import skeleton
 from ..body.spec import BodySpec, default_body
 from ..motion import rotations as rot
 from ..motion.motion import Motion
+from ..motion.ops import resample
 from ..policy import ActorCritic, load_actor_critic
 from .env import ACT_DIM, ImitationEnv, ImitationEnvConfig
 from .library import MotionLibrary
 from .training import torch_device
 
-__all__ = ["ProjectorConfig", "ProjectionResult", "PhysicsProjector", "resample_motion"]
+__all__ = ["ProjectorConfig", "ProjectionResult", "PhysicsProjector"]
 
 SIM_FPS = 30.0
 
@@ -63,24 +64,6 @@ class ProjectionResult:
     """per motion, the frames (input fps) where it failed and was reset onto the reference"""
     joint_error: np.ndarray | None = None
     """(M,) mean joint position error to the input over all frames [m]"""
-
-
-def resample_motion(m: Motion, fps: float, num_frames: int | None = None) -> Motion:
-    """``m`` resampled to ``fps`` over its duration (``num_frames`` frames; default the ones
-    that fit), root positions linearly and rotations by slerp."""
-    if not fps > 0:
-        raise ValueError(f"fps: expected a positive number, got {fps!r}")
-    n = int(np.floor(m.duration * fps + 1e-6)) + 1 if num_frames is None else int(num_frames)
-    if n < 1:
-        raise ValueError(f"num_frames: expected at least 1, got {n}")
-    if m.num_frames == 1:
-        return Motion(fps, np.repeat(m.root_pos, n, 0), np.repeat(m.joint_quat, n, 0), m.offsets, m.name, dict(m.meta))
-    t = np.minimum(np.arange(n) / fps * m.fps, m.num_frames - 1)
-    i0 = np.minimum(np.floor(t).astype(np.int64), m.num_frames - 2)
-    a = t - i0
-    root = m.root_pos[i0] * (1 - a)[:, None] + m.root_pos[i0 + 1] * a[:, None]
-    quat = rot.quat_slerp(m.joint_quat[i0], m.joint_quat[i0 + 1], np.broadcast_to(a[:, None], (n, 24)))
-    return Motion(fps, root, quat, m.offsets, m.name, dict(m.meta))
 
 
 class PhysicsProjector:
@@ -139,9 +122,9 @@ class PhysicsProjector:
 
     @torch.no_grad()
     def _project_batch(self, motions: list[Motion]) -> ProjectionResult:
-        sim_in = [m if abs(m.fps - SIM_FPS) < 1e-9 else resample_motion(m, SIM_FPS) for m in motions]
+        sim_in = [m if abs(m.fps - SIM_FPS) < 1e-9 else resample(m, SIM_FPS) for m in motions]
         # a 1-frame motion is simulated for one step (the library needs 2 frames)
-        sim_in = [m if m.num_frames >= 2 else resample_motion(m, SIM_FPS, 2) for m in sim_in]
+        sim_in = [m if m.num_frames >= 2 else resample(m, SIM_FPS, 2) for m in sim_in]
         n = len(sim_in)
         lib = MotionLibrary(sim_in, device=torch_device(self.device), offsets=self.body.offsets)
         env = ImitationEnv(lib, num_envs=n, config=self.env_config, body=self.body, device=self.device)
@@ -181,7 +164,7 @@ class PhysicsProjector:
             local_dfs = np.concatenate([q[:, None, 3:7], q[:, 7:].reshape(L, 23, 4)], 1)
             sim_m = Motion(SIM_FPS, q[:, :3], local_dfs[:, skeleton.SMPL_TO_DFS], self.body.offsets, m_in.name, dict(m_in.meta))
             if abs(m_in.fps - SIM_FPS) >= 1e-9 or m_in.num_frames != L:
-                sim_m = resample_motion(sim_m, m_in.fps, m_in.num_frames)
+                sim_m = resample(sim_m, m_in.fps, m_in.num_frames)
             frames = np.flatnonzero(fail_np[:L, i])
             frames_in = sorted({min(int(round(f * m_in.fps / SIM_FPS)), m_in.num_frames - 1) for f in frames})
             sim_m.meta["physics_success"] = bool(len(frames) == 0)

@@ -331,13 +331,13 @@ def physics_metrics(motions: Motion | list[Motion], body: BodySpec | None = None
                     config: PhysicsMetricsConfig = PhysicsMetricsConfig()) -> PhysicsMetrics:
     """Physics metrics of :class:`Motion` objects of any lengths and rates (resampled to
     ``config.fps``); motions of equal resampled length are evaluated as one batch."""
-    from ..motion.humanml3d import resample_motion
+    from ..motion.ops import resample
 
     if isinstance(motions, Motion):
         motions = [motions]
     if not motions:
         raise ValueError("motions: expected at least one Motion, got none")
-    res = [resample_motion(m, config.fps) for m in motions]
+    res = [resample(m, config.fps) for m in motions]
     for i, m in enumerate(res):
         if m.num_frames < 2:
             raise ValueError(f"motions[{i}]: expected at least 2 frames at {config.fps} fps, got {m.num_frames}")

@@ -234,6 +234,8 @@ class CorpusConfig:
     """Replace an existing output folder."""
     progress: bool = True
     """Show a tqdm progress bar."""
+    features: bool = True
+    """Also write the 20 fps HumanML3D features (``features/``, see ``docs/humanml3d.md``)."""
 
 
 def _parse_bandai_name(stem: str) -> tuple[str, str, str, str] | None:
@@ -507,6 +509,11 @@ def prepare_corpus(config: CorpusConfig) -> Path:
         stats = _stats_table(rows, cfg.fps, errors)
         stats += f"\nBuilt in {time.time() - t0:.0f} s with {workers} worker(s).\n"
         (tmp / "stats.md").write_text(stats)
+        if cfg.features:
+            # inside the temporary folder, so a failed feature stage leaves nothing behind either
+            from .humanml3d import build_corpus_features
+
+            build_corpus_features(tmp, progress=cfg.progress)
         if out.exists():
             old = Path(tempfile.mkdtemp(prefix=f".{out.name}.old-", dir=out.parent))
             os.replace(out, old / "x")

@@ -49,6 +49,7 @@ from scipy.ndimage import gaussian_filter1d
 from ..body import skeleton
 from . import rotations as rot
 from .motion import Motion, check_finite
+from .ops import resample
 
 try:
     import torch
@@ -70,7 +71,7 @@ __all__ = [
     "features_to_motion",
     "FeatureStats",
     "compute_stats",
-    "resample_motion",
+    
     "build_corpus_features",
 ]
 
@@ -275,29 +276,9 @@ def joints_to_features(joints, local_quat, config: FeatureConfig = FeatureConfig
     return feats, Canonical(floor=floor, origin=np.array([origin[2], origin[0]]), yaw=yaw0)
 
 
-def resample_motion(motion: Motion, fps: float) -> Motion:
-    """A motion resampled to ``fps`` over the same time span: root linear, rotations slerp.
-
-    Frames are at ``k / fps`` for ``k = 0 .. floor(duration * fps)`` (the last input frame is
-    dropped when it falls between output frames).
-    """
-    if not (np.isfinite(fps) and fps > 0):
-        raise ValueError(f"fps: expected a positive number, got {fps!r}")
-    if motion.fps == fps:
-        return motion
-    n_out = int(np.floor(motion.duration * fps + 1e-9)) + 1
-    t = np.arange(n_out) / fps * motion.fps  # fractional input frame
-    i0 = np.minimum(np.floor(t).astype(np.int64), motion.num_frames - 1)
-    i1 = np.minimum(i0 + 1, motion.num_frames - 1)
-    a = t - i0
-    root = motion.root_pos[i0] * (1 - a)[:, None] + motion.root_pos[i1] * a[:, None]
-    quat = rot.quat_slerp(motion.joint_quat[i0], motion.joint_quat[i1], np.broadcast_to(a[:, None], (n_out, skeleton.NUM_JOINTS)))
-    return Motion(fps, root, quat, motion.offsets, motion.name, dict(motion.meta))
-
-
 def motion_to_features(motion: Motion, config: FeatureConfig = FeatureConfig()) -> tuple[np.ndarray, Canonical]:
     """Features (T20 - 1, 263) of a :class:`Motion`, resampled to ``config.fps`` first."""
-    m = resample_motion(motion, config.fps)
+    m = resample(motion, config.fps)
     if m.num_frames < 2:
         raise ValueError(f"motion: expected at least 2 frames at {config.fps} fps, got {m.num_frames}")
     return joints_to_features(m.joints, m.joint_quat, config)
@@ -564,7 +545,7 @@ def build_corpus_features(corpus_dir: str | os.PathLike, config: FeatureConfig =
             if key not in clip:
                 raise ValueError(f"{index_path}: clip {clip.get('id', '?')!r} lacks {key!r}")
         motion = Motion.load(root / clip["motion"])
-        m20 = resample_motion(motion, config.fps)
+        m20 = resample(motion, config.fps)
         if m20.num_frames < 2:
             skipped.append(clip["id"])
             continue

@@ -70,16 +70,19 @@ def resample_times(times, root_pos, joint_quat, new_times):
     return pos, quat
 
 
-def resample(motion: Motion, fps: float) -> Motion:
+def resample(motion: Motion, fps: float, num_frames: int | None = None) -> Motion:
     """The motion at ``fps`` frames per second (slerp for rotations, linear for the root).
 
-    The new frames sit at ``k / fps`` for ``k = 0 .. floor(duration * fps)``; frames that fall on
+    The new frames sit at ``k / fps`` for ``k = 0 .. floor(duration * fps)`` (or ``k = 0 ..
+    num_frames - 1`` when given; instants past the end hold the last frame); frames that fall on
     an instant of the original (e.g. every third 30 fps frame is every second 20 fps frame) are
     copied exactly, so 30 -> 20 -> 30 fps reproduces the shared instants exactly.
     """
     if not (np.isfinite(fps) and fps > 0):
         raise ValueError(f"fps: expected a positive number, got {fps!r}")
-    n = int(np.floor(motion.duration * fps + 1e-6)) + 1
+    n = int(np.floor(motion.duration * fps + 1e-6)) + 1 if num_frames is None else int(num_frames)
+    if n < 1:
+        raise ValueError(f"num_frames: expected at least 1, got {n}")
     # times in units of source frames, computed as k * fps_src / fps to keep shared instants exact
     src_idx = np.arange(n, dtype=np.float64) * (motion.fps / fps)
     idx = np.arange(motion.num_frames, dtype=np.float64)
