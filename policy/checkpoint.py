@@ -27,6 +27,8 @@ from typing import Any
 
 import torch
 
+from ..fileio import atomic_path
+
 __all__ = ["save_checkpoint", "load_checkpoint", "latest_checkpoint", "MAX_FILE_BYTES"]
 
 MAX_FILE_BYTES = 15 * 2**20
@@ -99,10 +101,8 @@ def _decode(x: Any, shards: list[dict[str, torch.Tensor]], device) -> Any:
 
 
 def _write_json_atomic(path: Path, obj: Any) -> None:
-    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=".tmp-", suffix=".json")
-    with os.fdopen(fd, "w") as f:
-        json.dump(obj, f, indent=1)
-    os.replace(tmp, path)
+    with atomic_path(path) as tmp:
+        tmp.write_text(json.dumps(obj, indent=1))
 
 
 def save_checkpoint(folder: str | os.PathLike, state: dict, max_file_bytes: int = MAX_FILE_BYTES,

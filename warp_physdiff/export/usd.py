@@ -22,7 +22,6 @@ this boundary.
 from __future__ import annotations
 
 import os
-import tempfile
 from collections.abc import Sequence
 from dataclasses import dataclass
 from pathlib import Path
@@ -33,6 +32,7 @@ from ..body import skeleton
 from ..body.geometry import Geom, GeomType
 from ..body.spec import BodySpec, default_body
 from ..motion import rotations as rot
+from ..fileio import atomic_path
 from ..motion.motion import Motion
 
 __all__ = ["UsdExportOptions", "export_usd", "geom_mesh", "USD_SUFFIXES"]
@@ -299,18 +299,7 @@ def export_usd(motions: Motion | Sequence[Motion], path: str | os.PathLike,
             binding.CreateJointWeightsPrimvar(False, 1).Set(Vt.FloatArray([1.0] * len(pts)))
             UsdShade.MaterialBindingAPI.Apply(mesh.GetPrim()).Bind(mat)
 
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.stem}.", suffix=path.suffix)
-    os.close(fd)
-    umask = os.umask(0)
-    os.umask(umask)
-    os.chmod(tmp, 0o666 & ~umask)  # mkstemp makes 0600; give the file the usual permissions
-    try:
-        if not stage.GetRootLayer().Export(tmp, args={"format": "usda" if path.suffix.lower() == ".usda" else "usdc"}):
+    with atomic_path(path) as tmp:
+        if not stage.GetRootLayer().Export(str(tmp), args={"format": "usda" if path.suffix.lower() == ".usda" else "usdc"}):
             raise OSError(f"path: USD could not write {str(path)!r}")
-        os.replace(tmp, path)
-    except BaseException:
-        if os.path.exists(tmp):
-            os.remove(tmp)
-        raise
     return path

@@ -27,13 +27,13 @@ from __future__ import annotations
 
 import json
 import os
-import tempfile
 from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
 
 from ..body import skeleton
+from ..fileio import atomic_path
 from . import rotations as rot
 
 __all__ = ["Motion", "forward_kinematics", "check_finite", "save_motions", "load_motions"]
@@ -189,19 +189,8 @@ class Motion:
 def _atomic_savez(path: Path, arrays: dict) -> Path:
     if path.suffix != ".npz":
         raise ValueError(f"path: expected a file name ending in .npz, got {str(path)!r}")
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(dir=path.parent, suffix=".tmp.npz")
-    os.close(fd)
-    try:
+    with atomic_path(path) as tmp:
         np.savez_compressed(tmp, **arrays)
-        umask = os.umask(0)
-        os.umask(umask)
-        os.chmod(tmp, 0o666 & ~umask)  # mkstemp creates 0600; give the usual permissions
-        os.replace(tmp, path)
-    except BaseException:
-        if os.path.exists(tmp):
-            os.remove(tmp)
-        raise
     return path
 
 
