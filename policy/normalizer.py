@@ -62,6 +62,26 @@ class ObsNormalizer(nn.Module):
         self.m2 += b_m2 + delta * delta * (self.count * n / tot)
         self.count.copy_(tot)
 
+    @torch.no_grad()
+    def merge(self, count: torch.Tensor | float, mean: torch.Tensor, m2: torch.Tensor) -> None:
+        """Add the statistics of another set of observations (its ``count``, ``mean`` (dim,) and
+        sum of squared deviations ``m2`` (dim,)) with the parallel (Chan et al.) formula; does not
+        change the applied snapshot."""
+        count = torch.as_tensor(count, dtype=torch.float64, device=self.count.device).reshape(())
+        mean = mean.to(self.mean.device, torch.float64)
+        m2 = m2.to(self.m2.device, torch.float64)
+        if mean.shape != (self.dim,) or m2.shape != (self.dim,):
+            raise ValueError(f"mean, m2: expected shape ({self.dim},), got {tuple(mean.shape)}, {tuple(m2.shape)}")
+        if not bool(count >= 0):
+            raise ValueError(f"count: expected a non-negative number, got {float(count)}")
+        if bool(count == 0):
+            return
+        tot = self.count + count
+        delta = mean - self.mean
+        self.mean += delta * (count / tot)
+        self.m2 += m2 + delta * delta * (self.count * count / tot)
+        self.count.copy_(tot)
+
     @property
     def var(self) -> torch.Tensor:
         """Population variance of everything observed, (dim,) float64 (1 before any data)."""

@@ -39,8 +39,10 @@ import torch
 from tqdm.auto import tqdm
 
 from .checkpoint import MAX_FILE_BYTES, latest_checkpoint, load_checkpoint, save_checkpoint
+from .distributed import Distributed, local_share
 from .losses import gae, policy_loss, value_loss
 from .networks import ActorCritic, gaussian_log_prob
+from .normalizer import ObsNormalizer
 from .storage import RolloutStorage
 
 __all__ = ["Args", "Sizes", "VecEnv", "Trainer", "TrainResult", "train", "load_actor_critic"]
@@ -150,6 +152,16 @@ def _args_from_dict(d: dict) -> Args:
     return Args(**kw)
 
 
+def _to_cpu(x: Any) -> Any:
+    if isinstance(x, torch.Tensor):
+        return x.detach().cpu()
+    if isinstance(x, dict):
+        return {k: _to_cpu(v) for k, v in x.items()}
+    if isinstance(x, (list, tuple)):
+        return type(x)(_to_cpu(v) for v in x)
+    return x
+
+
 class Trainer:
     """PPO on one env (all envs on one device): :meth:`train_epoch`, :meth:`save`, :meth:`load`.
 
@@ -158,12 +170,17 @@ class Trainer:
         args: the settings.
         run_dir: folder for ``checkpoints/`` and TensorBoard logs (``tb/``); None keeps nothing.
         extra: JSON-like data saved in every checkpoint (for example the env's config).
+        world: None for one process; a :class:`~.distributed.Distributed` when this process is
+            one rank of a ``torch.distributed`` job (every rank runs a Trainer with the same
+            ``args`` and an env of the same size; see :mod:`.distributed`). ``Args.minibatch_size``
+            is then the global mini-batch and must divide ``num_steps * num_envs * world_size``.
     """
 
     def __init__(self, env: VecEnv, args: Args, run_dir: str | Path | None = None,
-                 extra: dict | None = None) -> None:
+                 extra: dict | None = None, world: Distributed | None = None) -> None:
         self.env, self.args = env, args
-        self.sizes = args.sizes(env.num_envs)
+        self.world = world
+        self.sizes = args.sizes(env.num_envs * (world.world_size if world is not None else 1))
         self.device = torch.device(env.device)
         self.run_dir = Path(run_dir) if run_dir is not None else None
         self.extra = dict(extra or {})
@@ -183,6 +200,61 @@ class Trainer:
         self.ep_return = torch.zeros(env.num_envs, device=self.device)
         self.ep_len = torch.zeros(env.num_envs, device=self.device)
         self._writer = None
+        if world is not None:
+            self._init_distributed()
+
+    # -------------------------------------------------------------------------- distributed
+    def _init_distributed(self) -> None:
+        w, env = self.world, self.env
+        mine = torch.tensor([env.num_envs, env.obs_dim, env.act_dim], dtype=torch.int64, device=self.device)
+        every = torch.stack(w.all_gather(mine)).cpu()
+        if not bool((every == every[0]).all()):
+            raise ValueError("env: expected the same num_envs, obs_dim and act_dim on every rank, got "
+                             f"{every.tolist()} (rank order)")
+        with torch.no_grad():  # same seed gives the same networks; make sure of it
+            for t in list(self.model.parameters()) + list(self.model.buffers()):
+                w.broadcast(t, 0)
+        self._params = list(self.model.actor.parameters()) + list(self.model.critic.parameters())
+        self._epoch_stats = ObsNormalizer(env.obs_dim).to(self.device)
+        self._global_nonfinite = 0.0
+
+    def _action_noise(self, shape: torch.Size) -> torch.Tensor:
+        """Standard normal noise ``[B, A]``; with several ranks, this rank's rows of the noise one
+        process would draw for every rank's envs (keeps the trainer's generators equal)."""
+        if self.world is None:
+            return torch.randn(shape, generator=self.generator, device=self.device)
+        B, r = shape[0], self.world.rank
+        full = torch.randn((B * self.world.world_size,) + tuple(shape[1:]), generator=self.generator, device=self.device)
+        return full[r * B:(r + 1) * B]
+
+    def _merge_observations(self) -> None:
+        """Gather every rank's epoch statistics and merge them, in rank order, into the normaliser."""
+        es = self._epoch_stats
+        packed = torch.cat([es.count.reshape(1), es.mean, es.m2])
+        for p in self.world.all_gather(packed):
+            self.model.normalizer.merge(p[0], p[1:1 + es.dim], p[1 + es.dim:])
+        for b in (es.count, es.mean, es.m2):
+            b.zero_()
+
+    def _global_rollout_stats(self, done_returns, done_lengths, done_count, term_count,
+                              env_logs: dict[str, torch.Tensor]) -> dict[str, torch.Tensor]:
+        st, W = self.storage, self.world.world_size
+        keys = sorted(env_logs)
+        vals = [st.rewards.sum(), (~torch.isfinite(st.rewards)).sum(), done_returns, done_lengths, done_count,
+                term_count] + [env_logs[k] for k in keys]
+        tot = self.world.all_reduce_sum(torch.stack([torch.as_tensor(v, device=self.device).to(torch.float64)
+                                                     for v in vals]))
+        n = float(st.num_steps * st.num_envs * W)
+        self._global_nonfinite = float(tot[1])
+        stats = {
+            "charts/mean_reward": tot[0] / n,
+            "charts/episodes_ended": tot[4],
+            "charts/mean_episode_return": tot[2] / tot[4].clamp_min(1.0),
+            "charts/mean_episode_length": tot[3] / tot[4].clamp_min(1.0),
+            "charts/terminations_per_env_step": tot[5] / n,
+        }
+        stats.update({f"env/{k}": tot[6 + i] / (st.num_steps * W) for i, k in enumerate(keys)})
+        return stats
 
     # ------------------------------------------------------------------------------ rollout
     @torch.no_grad()
@@ -199,11 +271,12 @@ class Trainer:
         term_count = torch.zeros((), device=self.device)
         env_logs: dict[str, torch.Tensor] = {}
         obs = self.obs
+        observe = model.normalizer.observe if self.world is None else self._epoch_stats.observe
         for t in range(st.num_steps):
             obs_n = model.normalizer(obs)
-            model.normalizer.observe(obs)
+            observe(obs)
             mean = model.actor(obs_n)
-            noise = torch.randn(mean.shape, generator=self.generator, device=self.device)
+            noise = self._action_noise(mean.shape)
             action = mean + std * noise
             st.obs[t] = obs_n
             st.actions[t] = action
@@ -227,6 +300,9 @@ class Trainer:
                 env_logs[k] = env_logs.get(k, 0.0) + v.detach().to(torch.float32)
         self.obs = obs
         self.next_value = model.critic(model.normalizer(obs))
+        if self.world is not None:
+            self._merge_observations()
+            return self._global_rollout_stats(done_returns, done_lengths, done_count, term_count, env_logs)
         stats = {
             "charts/mean_reward": st.rewards.mean(),
             "charts/episodes_ended": done_count,
@@ -274,14 +350,76 @@ class Trainer:
             out["losses/explained_variance"] = 1.0 - (ret - st.values).var() / var_y.clamp_min(1e-8)
         return out
 
+    def _update_distributed(self) -> dict[str, torch.Tensor]:
+        """:meth:`_update` for one rank of several (see :mod:`.distributed`)."""
+        a, st, sz, model, w = self.args, self.storage, self.sizes, self.model, self.world
+        B, M = st.num_envs, sz.minibatch_size
+        with torch.no_grad():
+            adv, ret = gae(st.rewards, st.values, self.next_value, st.terminated, st.truncated,
+                           st.final_values, a.gamma, a.gae_lambda)
+        flat = st.flat(adv, ret)
+        # weighted sums of this rank's share: policy loss, value loss, approx KL, clip fraction
+        sums = torch.zeros(4, device=self.device)
+        grad_norms = torch.zeros(2, device=self.device)
+        n = 0
+        for _ in range(a.update_epochs):
+            perm = torch.randperm(sz.batch_size, generator=self.generator, device=self.device)
+            for m in range(sz.num_minibatches):
+                idx = local_share(perm[m * M:(m + 1) * M], w.rank, B, w.world_size)
+                k = int(idx.numel())
+                mb_adv = flat["advantages"][idx]
+                if a.norm_adv:
+                    mu = w.all_reduce_sum(mb_adv.sum().reshape(1))[0] / M
+                    var = w.all_reduce_sum(((mb_adv - mu) ** 2).sum().reshape(1))[0] / M
+                    mb_adv = (mb_adv - mu) / (var.sqrt() + 1e-8)
+                self.optimizer.zero_grad(set_to_none=True)
+                if k:
+                    obs_n = flat["obs"][idx]
+                    new_logp = model.actor.log_prob(obs_n, flat["actions"][idx])
+                    pl, pinfo = policy_loss(new_logp, flat["log_probs"][idx], mb_adv, a.clip_coef)
+                    vl = value_loss(model.critic(obs_n), flat["returns"][idx])
+                    share = k / M
+                    (share * (pl + vl)).backward()
+                    sums += share * torch.stack([pl.detach(), vl.detach(), pinfo["approx_kl"], pinfo["clip_fraction"]])
+                grads = w.all_reduce_sum(torch.cat([(p.grad if p.grad is not None else torch.zeros_like(p)).reshape(-1)
+                                                    for p in self._params]))
+                o = 0
+                for p in self._params:
+                    p.grad = grads[o:o + p.numel()].view_as(p)
+                    o += p.numel()
+                pg = torch.nn.utils.clip_grad_norm_(model.actor.parameters(), a.max_grad_norm)
+                vg = torch.nn.utils.clip_grad_norm_(model.critic.parameters(), a.max_grad_norm)
+                self.optimizer.step()
+                grad_norms += torch.stack([pg.detach(), vg.detach()])
+                n += 1
+        w.all_reduce_sum(sums)
+        out = {f"losses/{k}": sums[i] / n for i, k in enumerate(("policy_loss", "value_loss", "approx_kl", "clip_fraction"))}
+        out["losses/policy_grad_norm"] = grad_norms[0] / n
+        out["losses/value_grad_norm"] = grad_norms[1] / n
+        with torch.no_grad():
+            r64, d64 = ret.reshape(-1).to(torch.float64), (ret - st.values).reshape(-1).to(torch.float64)
+            mom = w.all_reduce_sum(torch.stack([r64.sum(), (r64 * r64).sum(), d64.sum(), (d64 * d64).sum()]))
+            N = float(sz.batch_size)
+            var_y = (mom[1] - mom[0] ** 2 / N) / max(N - 1.0, 1.0)
+            var_d = (mom[3] - mom[2] ** 2 / N) / max(N - 1.0, 1.0)
+            out["losses/explained_variance"] = 1.0 - var_d / var_y.clamp_min(1e-8)
+        return out
+
     def train_epoch(self) -> dict[str, float]:
-        """One epoch: rollout of T steps in every env, then the PPO update; returns its metrics."""
+        """One epoch: rollout of T steps in every env, then the PPO update; returns its metrics.
+
+        With several ranks every rank calls it (it is collective) and gets the global metrics.
+        """
         t0 = time.perf_counter()
         stats = self._rollout()
-        if not bool(torch.isfinite(self.storage.rewards).all()):
+        if self.world is None:
+            finite = bool(torch.isfinite(self.storage.rewards).all())
+        else:
+            finite = self._global_nonfinite == 0.0
+        if not finite:
             raise RuntimeError(f"epoch {self.epoch}: the env returned a non-finite reward")
         t1 = time.perf_counter()
-        stats.update(self._update())
+        stats.update(self._update() if self.world is None else self._update_distributed())
         self.model.normalizer.sync()
         self.epoch += 1
         self.global_step += self.sizes.batch_size
@@ -294,12 +432,17 @@ class Trainer:
 
     # --------------------------------------------------------------------------- checkpoints
     def state_dict(self) -> dict[str, Any]:
-        """Everything a resume needs, as tensors and JSON-like values."""
+        """Everything a resume needs, as tensors and JSON-like values.
+
+        With several ranks it is collective: the per-rank parts (env state, last observation,
+        open episodes' returns) are gathered to rank 0 under ``ranks`` (a list in rank order,
+        None on the other ranks), with ``world_size``; the rest is the same on every rank.
+        """
         rng = {"generator": self.generator.get_state(), "torch": torch.get_rng_state()}
         if self.device.type == "cuda":
             rng["cuda"] = torch.cuda.get_rng_state(self.device)
         keep_obs = not self.args.reset_every_epoch
-        return {
+        state = {
             "kind": "warp_physdiff.policy.ppo",
             "args": dataclasses.asdict(self.args),
             "model_config": {"obs_dim": self.model.obs_dim, "act_dim": self.model.act_dim,
@@ -316,6 +459,12 @@ class Trainer:
             "ep_len": self.ep_len,
             "extra": self.extra,
         }
+        if self.world is not None:
+            mine = {k: state.pop(k) for k in ("env", "obs", "ep_return", "ep_len")}
+            state.update(env=None, obs=None, ep_return=None, ep_len=None)
+            state["world_size"] = self.world.world_size
+            state["ranks"] = self.world.gather_object(_to_cpu(mine))
+        return state
 
     def _optimizer_state(self) -> dict:
         sd = self.optimizer.state_dict()
@@ -335,6 +484,13 @@ class Trainer:
             raise ValueError(f"state: checkpoint networks are obs_dim={mc['obs_dim']}, act_dim={mc['act_dim']}, "
                              f"hidden={tuple(mc['hidden'])}; this trainer has {self.model.obs_dim}, "
                              f"{self.model.act_dim}, {self.model.hidden}")
+        ws, mine_ws = int(state.get("world_size", 1)), (self.world.world_size if self.world is not None else 1)
+        if ws != mine_ws:
+            raise ValueError(f"state: the checkpoint was written by {ws} rank(s), this run has {mine_ws}; resume with "
+                             f"the same number of processes (torchrun --nproc_per_node {ws}), or start a new run "
+                             "from its networks (load_actor_critic)")
+        if "ranks" in state:
+            state = {**state, **state["ranks"][self.world.rank]}
         self.model.load_state_dict(state["model"])
         self.optimizer.load_state_dict(state["optimizer"])
         self.generator.set_state(state["rng"]["generator"].cpu())
@@ -351,15 +507,27 @@ class Trainer:
         self.ep_len.copy_(state["ep_len"])
 
     def save(self) -> Path:
-        """Write a checkpoint ``run_dir/checkpoints/epoch_NNNNNN`` and prune old ones."""
+        """Write a checkpoint ``run_dir/checkpoints/epoch_NNNNNN`` and prune old ones.
+
+        With several ranks it is collective and only rank 0 writes (``run_dir`` must be the same
+        folder, on a file system every rank sees, for a resume); every rank returns the path once
+        it is written.
+        """
         if self.run_dir is None:
             raise ValueError("run_dir: a checkpoint needs a run folder; the trainer was made without one")
         ckdir = self.run_dir / "checkpoints"
-        path = save_checkpoint(ckdir / f"epoch_{self.epoch:06d}", self.state_dict(), self.args.max_file_bytes)
+        folder = ckdir / f"epoch_{self.epoch:06d}"
+        state = self.state_dict()
+        if self.world is not None and not self.world.is_main:
+            self.world.barrier()
+            return folder
+        path = save_checkpoint(folder, state, self.args.max_file_bytes)
         olds = sorted(p for p in ckdir.glob("epoch_*") if p.is_dir())
         for p in olds[:-max(1, self.args.keep_checkpoints)]:
             import shutil
             shutil.rmtree(p, ignore_errors=True)
+        if self.world is not None:
+            self.world.barrier()
         return path
 
     def load(self, folder: str | Path) -> None:
@@ -368,7 +536,7 @@ class Trainer:
 
     # ------------------------------------------------------------------------------ logging
     def _log(self, metrics: dict[str, float]) -> None:
-        if self.run_dir is None:
+        if self.run_dir is None or (self.world is not None and not self.world.is_main):
             return
         if self._writer is None:
             from torch.utils.tensorboard import SummaryWriter
@@ -400,7 +568,7 @@ class TrainResult:
 
 def train(env: VecEnv, args: Args, run_dir: str | Path | None = None, resume: bool = False,
           progress_fn: Callable[[int, dict[str, float]], None] | None = None,
-          extra: dict | None = None) -> TrainResult:
+          extra: dict | None = None, world: Distributed | None = None) -> TrainResult:
     """Train PPO on ``env`` until ``args.epochs`` epochs are done (or ``args.time_limit_s`` passes).
 
     Args:
@@ -410,8 +578,11 @@ def train(env: VecEnv, args: Args, run_dir: str | Path | None = None, resume: bo
         resume: continue from the latest checkpoint in ``run_dir`` when there is one.
         progress_fn: called after each epoch with (epochs done, that epoch's metrics).
         extra: JSON-like data saved in the checkpoints (for example the env's config).
+        world: None for one process; this process's :class:`~.distributed.Distributed` when it is
+            one rank of a ``torch.distributed`` job (every rank calls ``train`` alike; metrics and
+            ``progress_fn`` are global on every rank; rank 0 alone writes checkpoints and logs).
     """
-    trainer = Trainer(env, args, run_dir, extra)
+    trainer = Trainer(env, args, run_dir, extra, world)
     if resume:
         if run_dir is None:
             raise ValueError("resume: needs run_dir")
@@ -420,7 +591,9 @@ def train(env: VecEnv, args: Args, run_dir: str | Path | None = None, resume: bo
             trainer.load(ck)
     result = TrainResult(trainer.model, epoch=trainer.epoch)
     start = time.perf_counter()
-    bar = tqdm(total=args.epochs, initial=trainer.epoch, disable=not args.progress_bar, desc="ppo", unit="epoch")
+    main = world is None or world.is_main
+    bar = tqdm(total=args.epochs, initial=trainer.epoch, disable=not (args.progress_bar and main), desc="ppo",
+               unit="epoch")
     try:
         while trainer.epoch < args.epochs:
             metrics = trainer.train_epoch()
@@ -431,6 +604,9 @@ def train(env: VecEnv, args: Args, run_dir: str | Path | None = None, resume: bo
             if progress_fn is not None:
                 progress_fn(trainer.epoch, metrics)
             out_of_time = args.time_limit_s > 0 and time.perf_counter() - start > args.time_limit_s
+            if world is not None and args.time_limit_s > 0:  # every rank stops with rank 0
+                flag = torch.tensor([float(out_of_time and world.is_main)], device=trainer.device)
+                out_of_time = bool(world.all_reduce_max(flag)[0] > 0)
             due = args.checkpoint_every > 0 and trainer.epoch % args.checkpoint_every == 0
             if run_dir is not None and (due or out_of_time or trainer.epoch == args.epochs):
                 result.checkpoint = trainer.save()
