@@ -33,7 +33,7 @@ from typing import Any
 import torch
 import torch.distributed as dist
 
-__all__ = ["Distributed", "init_distributed", "local_share"]
+__all__ = ["Distributed", "init_distributed", "shutdown_distributed", "local_share"]
 
 
 @dataclass(frozen=True)
@@ -116,6 +116,12 @@ def init_distributed(backend: str | None = None) -> Distributed:
     if not dist.is_initialized():
         dist.init_process_group(backend)
     return Distributed(dist.get_rank(), dist.get_world_size(), local_rank)
+
+
+def shutdown_distributed() -> None:
+    """Leave the job (destroy the default process group) if one was joined."""
+    if dist.is_available() and dist.is_initialized():
+        dist.destroy_process_group()
 
 
 def local_share(idx: torch.Tensor, rank: int, local_envs: int, world_size: int) -> torch.Tensor:

@@ -128,3 +128,35 @@ def test_distributed_checks_its_fields():
     with pytest.raises(ValueError, match="world_size"):
         Distributed(rank=0, world_size=0)
     assert Distributed(rank=0, world_size=2).is_main and not Distributed(rank=1, world_size=2).is_main
+
+
+def test_train_imitation_cli_on_two_ranks_writes_one_checkpoint(tmp_path):
+    if not dist.is_available() or not dist.is_gloo_available():
+        pytest.skip("torch.distributed with gloo is not available")
+    import json
+
+    from test_imitation_env import _still, _walk
+
+    corpus = tmp_path / "corpus"
+    (corpus / "motions").mkdir(parents=True)
+    clips = []
+    for i, m in enumerate([_walk(T=40), _still(T=40)]):
+        m.save(corpus / "motions" / f"c{i}.npz")
+        clips.append({"id": f"c{i}", "split": "train", "num_frames": 40, "motion": f"motions/c{i}.npz"})
+    (corpus / "index.json").write_text(json.dumps({"version": 1, "fps": 30, "clips": clips}))
+    out = tmp_path / "run"
+    env = {**os.environ, "OMP_NUM_THREADS": "1"}
+    base = [sys.executable, "-m", "torch.distributed.run", "--standalone", "--nproc_per_node", "2",
+            "-m", "warp_physdiff.cli", "train-imitation", "--distributed", "--backend", "gloo", "--corpus", str(corpus),
+            "--out", str(out), "--device", "cpu", "--num-envs", "4", "--num-steps", "4", "--minibatch-size", "16",
+            "--no-progress"]
+    p = subprocess.run(base + ["--epochs", "2"], env=env, capture_output=True, text=True, timeout=300)
+    assert p.returncode == 0, p.stdout[-3000:] + p.stderr[-3000:]
+    assert p.stdout.count("epochs done: 2") == 1  # rank 0 alone reports
+    assert sorted(q.name for q in (out / "checkpoints").iterdir()) == ["epoch_000002", "latest.json"]
+    state = load_checkpoint(latest_checkpoint(out / "checkpoints"))
+    assert state["epoch"] == 2 and state["world_size"] == 2 and state["extra"]["world_size"] == 2
+    assert state["global_step"] == 2 * 4 * 2 * 4  # epochs x steps x ranks x envs
+    counts = [r["env"]["episode_count"] for r in state["ranks"]]
+    assert all(c.shape == (4,) and bool((c >= 2).all()) for c in counts)  # each rank stepped its own envs
+    assert state["extra"]["env"]["config"]["env_id_offset"] == 0

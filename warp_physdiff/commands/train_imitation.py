@@ -38,6 +38,11 @@ def register(sub) -> None:
     p.add_argument("--reward-joint-mean", action="store_true",
                    help="average the reward's per-joint errors instead of summing them (the paper sums)")
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
+    p.add_argument("--distributed", action="store_true",
+                   help="join the torchrun job this process belongs to (one process per GPU): --num-envs is per "
+                        "process, --minibatch-size global, a CUDA --device is cuda:LOCAL_RANK, rank 0 writes --out")
+    p.add_argument("--backend", choices=("nccl", "gloo"), default=None,
+                   help="torch.distributed backend with --distributed (default: nccl with CUDA, else gloo)")
     p.set_defaults(func=run)
 
 
@@ -45,14 +50,21 @@ def run(a: argparse.Namespace) -> int:
     from ..imitation.env import ImitationEnvConfig
     from ..imitation.reward import RewardConfig
     from ..imitation.training import train_imitation
+    from ..policy import init_distributed, shutdown_distributed
 
     args = Args(seed=a.seed, epochs=a.epochs, num_steps=a.num_steps, minibatch_size=a.minibatch_size,
                 policy_lr=a.policy_lr, value_lr=a.value_lr, checkpoint_every=a.checkpoint_every,
                 keep_checkpoints=a.keep_checkpoints, compact_checkpoints=a.compact_checkpoints,
                 time_limit_s=a.time_limit, progress_bar=not a.no_progress)
-    res = train_imitation(a.corpus, a.out, device=a.device, num_envs=a.num_envs, args=args,
-                          env_config=ImitationEnvConfig(seed=a.seed, reward=RewardConfig(joint_mean=a.reward_joint_mean)), split=a.split, max_clips=a.max_clips,
-                          resume=a.resume)
+    world = init_distributed(a.backend) if a.distributed else None
+    try:
+        res = train_imitation(a.corpus, a.out, device=a.device, num_envs=a.num_envs, args=args,
+                              env_config=ImitationEnvConfig(seed=a.seed, reward=RewardConfig(joint_mean=a.reward_joint_mean)), split=a.split, max_clips=a.max_clips,
+                              resume=a.resume, world=world)
+    finally:
+        shutdown_distributed()
+    if world is not None and not world.is_main:
+        return 0
     last = res.metrics[-1] if res.metrics else {}
     print(f"epochs done: {res.epoch}; checkpoint: {res.checkpoint}; "
           f"mean reward {last.get('charts/mean_reward', float('nan')):.4f}; "

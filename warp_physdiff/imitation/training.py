@@ -2,13 +2,14 @@
 
 from __future__ import annotations
 
+import dataclasses
 from pathlib import Path
 from typing import Callable
 
 import torch
 
 from ..body.spec import BodySpec, default_body
-from ..policy import Args, TrainResult, train
+from ..policy import Args, Distributed, TrainResult, train
 from .env import ImitationEnv, ImitationEnvConfig
 from .library import MotionLibrary
 
@@ -30,16 +31,29 @@ def train_imitation(corpus: str | Path, out: str | Path, device: str = "cuda:0",
                     args: Args = Args(), env_config: ImitationEnvConfig = ImitationEnvConfig(),
                     split: str = "train", max_clips: int | None = None, resume: bool = False,
                     body: BodySpec | None = None,
-                    progress_fn: Callable[[int, dict[str, float]], None] | None = None) -> TrainResult:
+                    progress_fn: Callable[[int, dict[str, float]], None] | None = None,
+                    world: Distributed | None = None) -> TrainResult:
     """PPO on :class:`ImitationEnv` over one split of a corpus folder.
 
     Checkpoints go to ``out/checkpoints`` (each holds the env's config, so
     :class:`~warp_physdiff.imitation.projector.PhysicsProjector` can load it), TensorBoard logs
     to ``out/tb``. With ``resume`` it continues from the latest checkpoint in ``out``.
+
+    With ``world`` (this process is one rank of a ``torchrun`` job, see
+    :mod:`warp_physdiff.policy.distributed`): ``num_envs`` envs run on each rank, a CUDA
+    ``device`` means ``cuda:LOCAL_RANK``, rank ``r``'s envs get the global ids
+    ``env_id_offset + r * num_envs ...`` (distinct episode streams), ``args.minibatch_size`` is
+    the global mini-batch, and rank 0 writes the checkpoints and logs in ``out``.
     """
+    if world is not None:
+        if device.startswith("cuda"):
+            device = f"cuda:{world.local_rank}"
+        env_config = dataclasses.replace(env_config, env_id_offset=env_config.env_id_offset + world.rank * num_envs)
     body = body or default_body()
     lib = MotionLibrary.from_corpus(corpus, split, device=torch_device(device), offsets=body.offsets,
                                     max_clips=max_clips)
     env = ImitationEnv(lib, num_envs=num_envs, config=env_config, body=body, device=device)
     extra = {"env": env.config_dict(), "split": split, "num_clips": lib.num_clips, "num_frames": lib.num_frames}
-    return train(env, args, run_dir=out, resume=resume, progress_fn=progress_fn, extra=extra)
+    if world is not None:
+        extra["world_size"] = world.world_size
+    return train(env, args, run_dir=out, resume=resume, progress_fn=progress_fn, extra=extra, world=world)
