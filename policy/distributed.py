@@ -101,14 +101,14 @@ def init_distributed(backend: str | None = None) -> Distributed:
     CUDA device to ``cuda:LOCAL_RANK`` for nccl, and initialises the default process group
     (unless one exists already).
     """
-    missing = [k for k in ("RANK", "WORLD_SIZE", "LOCAL_RANK", "MASTER_ADDR", "MASTER_PORT") if k not in os.environ]
-    if missing and not dist.is_initialized():
-        raise ValueError(f"environment: expected the variables torchrun sets, missing {missing} "
-                         "(start with `torchrun --nproc_per_node N ...`)")
     if backend is None:
         backend = "nccl" if torch.cuda.is_available() else "gloo"
     if backend not in ("nccl", "gloo"):
         raise ValueError(f"backend: expected 'nccl' or 'gloo', got {backend!r}")
+    missing = [k for k in ("RANK", "WORLD_SIZE", "LOCAL_RANK", "MASTER_ADDR", "MASTER_PORT") if k not in os.environ]
+    if missing and not dist.is_initialized():
+        raise ValueError(f"environment: expected the variables torchrun sets, missing {missing} "
+                         "(start with `torchrun --nproc_per_node N ...`)")
     os.environ.setdefault("NCCL_NVLS_ENABLE", "0")
     local_rank = int(os.environ.get("LOCAL_RANK", "0"))
     if backend == "nccl":

@@ -490,7 +490,7 @@ class Trainer:
                              f"the same number of processes (torchrun --nproc_per_node {ws}), or start a new run "
                              "from its networks (load_actor_critic)")
         if "ranks" in state:
-            state = {**state, **state["ranks"][self.world.rank]}
+            state = {**state, **state["ranks"][self.world.rank if self.world is not None else 0]}
         self.model.load_state_dict(state["model"])
         self.optimizer.load_state_dict(state["optimizer"])
         self.generator.set_state(state["rng"]["generator"].cpu())

@@ -21,7 +21,8 @@ import torch
 import torch.distributed as dist
 
 from ppo_dist_worker import SMALL, CounterPointMassEnv, _result, _warp
-from warp_physdiff.policy import Distributed, ObsNormalizer, Trainer, latest_checkpoint, load_checkpoint, local_share, train
+from warp_physdiff.policy import (Distributed, ObsNormalizer, Trainer, latest_checkpoint, load_actor_critic,
+                                  load_checkpoint, local_share, train)
 
 HERE = Path(__file__).resolve().parent
 
@@ -160,3 +161,16 @@ def test_train_imitation_cli_on_two_ranks_writes_one_checkpoint(tmp_path):
     counts = [r["env"]["episode_count"] for r in state["ranks"]]
     assert all(c.shape == (4,) and bool((c >= 2).all()) for c in counts)  # each rank stepped its own envs
     assert state["extra"]["env"]["config"]["env_id_offset"] == 0
+    model, extra = load_actor_critic(latest_checkpoint(out / "checkpoints"))
+    assert model.obs_dim == extra["env"]["obs_dim"] and extra["split"] == "train"
+
+
+def test_init_distributed_needs_torchrun_environment(monkeypatch):
+    from warp_physdiff.policy import init_distributed
+
+    for k in ("RANK", "WORLD_SIZE", "LOCAL_RANK", "MASTER_ADDR", "MASTER_PORT"):
+        monkeypatch.delenv(k, raising=False)
+    with pytest.raises(ValueError, match="torchrun"):
+        init_distributed("gloo")
+    with pytest.raises(ValueError, match="backend"):
+        init_distributed("mpi")
