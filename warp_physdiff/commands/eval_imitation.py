@@ -47,7 +47,7 @@ def run(a: argparse.Namespace) -> int:
           f"wall {sum(e.info['wall_s'] for e in evals):.0f} s")
     print(format_tables(evals))
     if a.json:
-        out = [{"split": e.split, "residual": e.residual, "info": e.info, "rows": e.rows()} for e in evals]
+        out = [{"split": e.split, "residual": e.residual, "info": e.info, "rows": e.rows(), "clips": e.per_clip()} for e in evals]
         with open(a.json, "w") as f:
             json.dump(out, f, indent=1)
     return 0

@@ -373,6 +373,16 @@ class SplitEvaluation:
     """physics metrics of the references (on the simulated body)"""
     info: dict = field(default_factory=dict)
     """policy name, epoch, device, wall time [s]"""
+    num_failures: np.ndarray | None = None
+    """(M,) failures (resets onto the reference) per clip"""
+
+    def per_clip(self) -> list[dict]:
+        """One row per clip: id, source, frames, success, failures, MPJPEs [mm], residual force [N]."""
+        t = self.tracking
+        return [{"id": c["id"], "source": c["source"], "frames": int(t.num_frames[i]), "success": bool(t.success[i]),
+                 "failures": int(self.num_failures[i]) if self.num_failures is not None else None,
+                 "mpjpe_g": float(t.mpjpe_g[i]), "mpjpe_l": float(t.mpjpe_l[i]),
+                 "residual_force": float(t.residual_force[i])} for i, c in enumerate(self.clips)]
 
     def rows(self) -> dict[str, dict[str, float]]:
         """Mean rows: "bandai" (Bandai-Namco clips), "deepmimic" (acrobatics), "all"."""
@@ -439,7 +449,8 @@ def evaluate_imitation(corpus: str | Path, split: str = "test", policy: ActorCri
     res = imitate(motions, model, device, config, env_config, body)
     info = dict(info, device=device, wall_s=time.perf_counter() - t0)
     return SplitEvaluation(split, config.residual, clips, result_metrics(res), physics_metrics(res.simulated, body),
-                           physics_metrics(res.reference, body), info)
+                           physics_metrics(res.reference, body), info,
+                           np.array([len(f) for f in res.failed_frames]))
 
 
 def format_tables(evals: list[SplitEvaluation]) -> str:
