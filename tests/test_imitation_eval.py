@@ -242,3 +242,18 @@ def test_imitation_curve_reads_events_last_value_wins(tmp_path, capsys):
     assert png.stat().st_size > 1000 and "| 4 |" in capsys.readouterr().out
     with pytest.raises(ValueError, match="--tb"):
         imitation_curve.read_curves(tmp_path / "none")
+
+
+@pytest.mark.cuda
+def test_cuda_imitation_matches_cpu():
+    from conftest import cuda_available
+
+    if not cuda_available():
+        pytest.skip("no CUDA device")
+    pol = _tiny_policy(wrench_bias=0.2)
+    motions = [_walk(T=20), _still(T=12)]
+    cpu = result_metrics(imitate(motions, pol, "cpu"))
+    gpu = result_metrics(imitate(motions, pol, "cuda:0"))
+    np.testing.assert_allclose(gpu.mpjpe_g, cpu.mpjpe_g, rtol=0.05, atol=1.0)
+    np.testing.assert_allclose(gpu.residual_force, cpu.residual_force, rtol=0.05, atol=1.0)
+    assert (gpu.success == cpu.success).all()

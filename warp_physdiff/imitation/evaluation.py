@@ -402,6 +402,10 @@ class SplitEvaluation:
         return out
 
 
+def _num(x: float) -> str:
+    return "-" if not np.isfinite(x) else f"{x:.1f}"
+
+
 _PHYS = (("Penetrate", "penetrate"), ("Float", "floating"), ("Skate", "skate"), ("Phys-Err", "phys_err"))
 
 
@@ -466,7 +470,7 @@ def format_tables(evals: list[SplitEvaluation]) -> str:
             name = f"{e.split} {g}"
             res = "on" if e.residual else "off"
             lines.append(f"| {name} | {res} | {r['clips']} | {r['frames']} | {r['success']:.1f} | {r['mpjpe_g']:.1f} | "
-                         f"{r['mpjpe_l']:.1f} | {r['mpjpe_g_success']:.1f} | {r['vel_err']:.2f} | {r['acc_err']:.2f} | "
+                         f"{r['mpjpe_l']:.1f} | {_num(r['mpjpe_g_success'])} | {r['vel_err']:.2f} | {r['acc_err']:.2f} | "
                          f"{r['residual_force']:.1f} | {r['residual_torque']:.1f} |")
             phys.append(f"| {name} | {res} | {r['clips']} | " + " | ".join(
                 f"{r[f'{w} {k}']:.1f}" for w in ("sim", "ref") for k, _ in _PHYS) + " |")
