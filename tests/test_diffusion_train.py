@@ -211,3 +211,18 @@ def test_sample_command(tmp_path, capsys):
     assert main(["sample-diffusion", "--weights", str(res.checkpoint), "--action", "walk", "--seconds", "3",
                  "--out", str(out)]) == 2  # 60 frames > this model's 40
     assert "lengths[0]" in capsys.readouterr().err
+
+
+def test_shipped_weights():
+    from warp_physdiff.diffusion.pipeline import shipped_weights
+
+    try:
+        path = shipped_weights()
+    except FileNotFoundError:
+        pytest.skip("no denoiser weights shipped in this checkout")
+    assert path.stat().st_size < 30e6
+    gen = MotionGenerator.from_checkpoint()
+    assert len(gen.bundle.actions) == gen.model.config.num_actions > 0 and gen.max_frames == 196
+    assert gen.bundle.text_model == "sentence-transformers/all-MiniLM-L6-v2"
+    out = gen.generate([20], actions=[gen.bundle.actions[0]], num_inference_steps=3, progress=False)[0]
+    assert out.shape == (20, 263) and np.isfinite(out).all()
