@@ -20,13 +20,13 @@ from __future__ import annotations
 
 import json
 import os
-import tempfile
 from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
 import torch
 
+from ..fileio import atomic_path
 from .denoiser import Condition, lengths_to_mask
 
 __all__ = ["FeatureCorpus", "load_corpus", "embed_captions", "pack_corpus", "WindowBatcher", "TEXT_EMB_FILE",
@@ -192,24 +192,10 @@ def embed_captions(root: str | os.PathLike, encoder) -> Path:
 
 
 
-def _chmod_default(path) -> None:
-    """Give a temp file (created 0600) the permissions of an ordinary new file (0666 less the umask)."""
-    mask = os.umask(0)
-    os.umask(mask)
-    os.chmod(path, 0o666 & ~mask)
-
-
 def _atomic_write(path: Path, write) -> None:
-    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=path.name, suffix=".tmp")
-    try:
-        with os.fdopen(fd, "wb") as f:
-            write(f)
-        _chmod_default(tmp)
-        os.replace(tmp, path)
-    except BaseException:
-        if os.path.exists(tmp):
-            os.unlink(tmp)
-        raise
+    """Write ``path`` atomically through ``write(binary_file)``."""
+    with atomic_path(path, suffix=".tmp") as tmp, open(tmp, "wb") as f:
+        write(f)
 
 
 PACK_VERSION = 1
