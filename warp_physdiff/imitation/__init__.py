@@ -4,6 +4,7 @@ See ``docs/imitation.md``.
 """
 
 from .env import ACT_DIM, ImitationEnv, ImitationEnvConfig
+from .export import SHIPPED_POLICY, export_policy, load_policy
 from .library import MotionLibrary, ReferenceFrames, hash_uniform, load_corpus_motions
 from .observation import imitation_observation, observation_dim
 from .projector import PhysicsProjector, ProjectionResult, ProjectorConfig, resample_motion
@@ -16,5 +17,6 @@ __all__ = [
     "imitation_observation", "observation_dim",
     "ImitationEnv", "ImitationEnvConfig", "ACT_DIM",
     "train_imitation",
+    "export_policy", "load_policy", "SHIPPED_POLICY",
     "PhysicsProjector", "ProjectorConfig", "ProjectionResult", "resample_motion",
 ]

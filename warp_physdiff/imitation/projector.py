@@ -29,8 +29,9 @@ from ..body import skeleton
 from ..body.spec import BodySpec, default_body
 from ..motion import rotations as rot
 from ..motion.motion import Motion
-from ..policy import ActorCritic, load_actor_critic
+from ..policy import ActorCritic
 from .env import ACT_DIM, ImitationEnv, ImitationEnvConfig
+from .export import SHIPPED_POLICY, load_policy
 from .library import MotionLibrary
 from .training import torch_device
 
@@ -87,26 +88,28 @@ class PhysicsProjector:
     """Project kinematic motions onto physically simulated ones (see the module docstring).
 
     Args:
-        policy: a trained :class:`ActorCritic` (moved to ``device``), a PPO checkpoint folder,
-            or None (zero actions).
-        env_config: the env settings the policy was trained with (read from the checkpoint when
-            ``policy`` is a folder saved by ``train-imitation``; default otherwise).
+        policy: a trained :class:`ActorCritic` (moved to ``device``), a folder written by
+            ``export-policy`` (default: the policy shipped in ``assets/imitation``), a PPO
+            checkpoint folder or training run folder, or None (zero actions).
+        env_config: the env settings the policy was trained with (read from the folder when
+            ``policy`` is one; default otherwise).
         body: the simulated humanoid.
         device: "cpu" or "cuda:0".
         config: batch size and action mode.
     """
 
-    def __init__(self, policy: ActorCritic | str | Path | None = None, env_config: ImitationEnvConfig | None = None,
+    def __init__(self, policy: ActorCritic | str | Path | None = SHIPPED_POLICY, env_config: ImitationEnvConfig | None = None,
                  body: BodySpec | None = None, device: str = "cpu", config: ProjectorConfig = ProjectorConfig()) -> None:
         self.device = device
         self.body = body or default_body()
         self.config = config
         if config.batch_size < 1:
             raise ValueError(f"ProjectorConfig.batch_size: expected a positive integer, got {config.batch_size}")
+        self.policy_info: dict = {}
         if isinstance(policy, (str, Path)):
-            policy, extra = load_actor_critic(policy, device="cpu")
-            if env_config is None and "env" in extra:
-                env_config = ImitationEnvConfig.from_dict(extra["env"]["config"])
+            policy, loaded_cfg, self.policy_info = load_policy(policy, device="cpu")
+            if env_config is None:
+                env_config = loaded_cfg
         self.env_config = env_config or ImitationEnvConfig()
         self.policy = policy
         if policy is not None:

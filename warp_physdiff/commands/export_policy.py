@@ -1,0 +1,29 @@
+"""``warp-physdiff export-policy``: the shipping folder of a trained imitation policy."""
+
+from __future__ import annotations
+
+import argparse
+
+__all__ = ["register"]
+
+
+def register(sub) -> None:
+    p = sub.add_parser("export-policy", help="export a trained imitation policy for projection",
+                       description="Write the actor weights, observation normaliser, env/sim config and "
+                                   "NOTICE.md of a PPO run's latest checkpoint (or one checkpoint folder) "
+                                   "to OUT, loadable by PhysicsProjector.")
+    p.add_argument("--run", required=True, help="training run folder, or one checkpoint folder")
+    p.add_argument("--out", required=True, help="output folder (e.g. warp_physdiff/assets/imitation)")
+    p.add_argument("--dtype", default="float32", choices=["float32", "float16"], help="weight storage")
+    p.set_defaults(func=run)
+
+
+def run(args: argparse.Namespace) -> int:
+    from pathlib import Path
+
+    from ..imitation.export import export_policy
+
+    out = export_policy(args.run, args.out, args.dtype)
+    size = sum(f.stat().st_size for f in Path(out).iterdir() if f.is_file())
+    print(f"wrote {out} ({size / 1e6:.1f} MB)")
+    return 0
