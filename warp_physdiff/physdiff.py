@@ -1,0 +1,501 @@
+"""PhysDiff: physics-guided motion diffusion (Yuan et al., ICCV 2023), end to end.
+
+:class:`PhysDiffSampler` runs the kinematic denoiser (:class:`~warp_physdiff.diffusion.MotionGenerator`)
+and, at the steps of a :class:`ProjectionSchedule`, replaces the x0 prediction by its physics
+projection, through the diffusion loop's ``x0_hook`` (the scheduler and the loop hold no physics):
+
+1. raw x0 features (B, T, 263) at 20 fps -> world joints, Z up
+   (:func:`~warp_physdiff.motion.humanml3d.features_to_joints`, the corpus's sole offset restored
+   so that the feet meet the ground z = 0), one frame extrapolated at the end (the features of an
+   L-frame clip have L rows and need L + 1 frames);
+2. joints -> SMPL rotations on the simulated body's skeleton (:func:`~warp_physdiff.motion.ik.ik_from_joints`);
+3. all samples of the batch projected together by :class:`~warp_physdiff.imitation.PhysicsProjector`
+   (resampled 20 -> 30 fps for the policy and the simulator, and back);
+4. the simulated motions -> HumanML3D features (:func:`~warp_physdiff.motion.humanml3d.motion_to_features`),
+   which the generator normalises and hands back to the scheduler; sampling continues.
+
+When the last projection is at the final step (``End K``, the paper's choice), the output is the
+simulated motion itself. Otherwise (kinematic sampling, ``Uniform N``, ``Start M End N``) the
+final features go through the same joints -> IK path without simulation, so kinematic and
+simulated outputs are measured on the same skeleton and geometry. The post-processing baseline
+(``post1``, ``post3``) samples kinematically and projects the final motion R times.
+
+A projection where the humanoid failed (fell: mean joint error past the env's termination
+distance) and was reset onto the reference is reported per sample (``SampleResult.success``,
+``failed_frames``), never silently passed as plausible.
+"""
+
+from __future__ import annotations
+
+import re
+import time
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Sequence
+
+import numpy as np
+import torch
+
+from .diffusion.guidance import DEFAULT_GUIDANCE_SCALE
+from .diffusion.pipeline import MotionGenerator
+from .diffusion.text_encoder import check_texts
+from .imitation.projector import PhysicsProjector, ProjectorConfig
+from .metrics.physics import PhysicsMetrics, PhysicsMetricsConfig, physics_metrics
+from .motion import humanml3d
+from .motion.ik import IKConfig, ik_from_joints
+from .motion.motion import Motion
+
+__all__ = ["DEFAULT_SOLE_OFFSET", "ProjectionSchedule", "PhysDiffConfig", "SampleResult", "PhysDiffSampler",
+           "features_to_ik_motions", "motions_to_features"]
+
+DEFAULT_SOLE_OFFSET = 0.0426
+"""Height of the lowest joint above the ground in standing frames of the corpus [m] (the
+features' ``meta.json`` ``sole_offset`` of the first full corpus, 0.04261 m): added back when
+features become world joints."""
+
+
+# ----------------------------------------------------------------------------- schedules
+_SCHEDULE_FORMS = ("'none' (kinematic), 'endK' or 'endKspaceS' (e.g. 'end4', 'end4space2'), 'uniformN', "
+                   "'startMendN' (e.g. 'start2end2'), 'postR' (post-processing, e.g. 'post3'), or an "
+                   "explicit list of step indices 'steps:46,47,48,49' (0 = the noisiest step)")
+
+
+@dataclass(frozen=True)
+class ProjectionSchedule:
+    """At which sampling steps the physics projection runs.
+
+    Step indices count the sampling steps in order, 0 = the first (noisiest), K - 1 = the last.
+    """
+
+    kind: str = "end"
+    """'none', 'end', 'uniform', 'start_end', 'steps' or 'post'"""
+    count: int = 4
+    """projections: K of End K, N of Uniform N, N of Start M End N, R of post-processing"""
+    space: int = 1
+    """steps between the projections of End K Space s"""
+    start: int = 0
+    """M of Start M End N"""
+    steps: tuple[int, ...] = ()
+    """the explicit step indices (kind 'steps')"""
+
+    def __post_init__(self) -> None:
+        if self.kind not in ("none", "end", "uniform", "start_end", "steps", "post"):
+            raise ValueError(f"ProjectionSchedule.kind: expected one of none, end, uniform, start_end, steps, post; "
+                             f"got {self.kind!r}")
+        for name in ("count", "start"):
+            if getattr(self, name) < 0:
+                raise ValueError(f"ProjectionSchedule.{name}: expected >= 0, got {getattr(self, name)}")
+        if self.space < 1:
+            raise ValueError(f"ProjectionSchedule.space: expected >= 1, got {self.space}")
+        if self.kind in ("end", "uniform", "post") and self.count < 1:
+            raise ValueError(f"ProjectionSchedule.count: expected >= 1 for {self.kind!r}, got {self.count}")
+        if self.kind == "steps" and (not self.steps or any(s < 0 for s in self.steps)):
+            raise ValueError(f"ProjectionSchedule.steps: expected a non-empty list of step indices >= 0, got {self.steps}")
+
+    @staticmethod
+    def parse(text: "str | Sequence[int] | ProjectionSchedule") -> "ProjectionSchedule":
+        """A schedule from its name (see ``_SCHEDULE_FORMS``), a list of step indices, or itself."""
+        if isinstance(text, ProjectionSchedule):
+            return text
+        if not isinstance(text, str):
+            try:
+                steps = tuple(int(s) for s in text)
+            except (TypeError, ValueError):
+                raise ValueError(f"schedule: expected {_SCHEDULE_FORMS}; got {text!r}") from None
+            return ProjectionSchedule("steps", count=len(steps), steps=steps)
+        s = text.strip().lower().replace(" ", "").replace("_", "").replace(",", ",")
+        if s in ("none", "kinematic", "off"):
+            return ProjectionSchedule("none", count=0)
+        m = re.fullmatch(r"end(\d+)(?:space(\d+))?", s)
+        if m:
+            return ProjectionSchedule("end", count=int(m[1]), space=int(m[2] or 1))
+        m = re.fullmatch(r"uniform(\d+)", s)
+        if m:
+            return ProjectionSchedule("uniform", count=int(m[1]))
+        m = re.fullmatch(r"start(\d+)end(\d+)", s)
+        if m:
+            if int(m[1]) + int(m[2]) < 1:
+                raise ValueError(f"schedule: {text!r} has no projection; use 'none' for kinematic sampling")
+            return ProjectionSchedule("start_end", count=int(m[2]), start=int(m[1]))
+        m = re.fullmatch(r"post(?:processing)?(\d+)?", s)
+        if m:
+            return ProjectionSchedule("post", count=int(m[1] or 1))
+        m = re.fullmatch(r"(?:steps:)?(\d+(?:,\d+)*)", s)
+        if m:
+            steps = tuple(int(v) for v in m[1].split(","))
+            return ProjectionSchedule("steps", count=len(steps), steps=steps)
+        raise ValueError(f"schedule: expected {_SCHEDULE_FORMS}; got {text!r}")
+
+    @property
+    def name(self) -> str:
+        """The schedule's short name (parses back to the same schedule)."""
+        if self.kind == "none":
+            return "none"
+        if self.kind == "end":
+            return f"end{self.count}" + (f"space{self.space}" if self.space != 1 else "")
+        if self.kind == "uniform":
+            return f"uniform{self.count}"
+        if self.kind == "start_end":
+            return f"start{self.start}end{self.count}"
+        if self.kind == "post":
+            return f"post{self.count}"
+        return "steps:" + ",".join(str(s) for s in self.steps)
+
+    @property
+    def post_repeats(self) -> int:
+        """Projections of the final sample (post-processing baseline), 0 for in-loop schedules."""
+        return self.count if self.kind == "post" else 0
+
+    def hook_steps(self, num_steps: int) -> list[int]:
+        """Sorted step indices (0 = noisiest, ``num_steps - 1`` = final) where the x0 prediction is
+        projected, for ``num_steps`` sampling steps.
+
+        - End K Space s: ``K-1, K-1-s, ..., K-1-(K-1)s`` counted back from the final step;
+        - Uniform N: ``num_steps - 1 - floor(j * num_steps / N)`` for j = 0..N-1 (the last at the
+          final step, the others evenly spaced before it);
+        - Start M End N: the first M steps and the last N;
+        - explicit steps: as given; 'none' and post-processing: none.
+        """
+        if not isinstance(num_steps, (int, np.integer)) or num_steps < 1:
+            raise ValueError(f"num_steps: expected a positive integer, got {num_steps!r}")
+        K = int(num_steps)
+        if self.kind in ("none", "post"):
+            return []
+        if self.kind == "end":
+            out = [K - 1 - j * self.space for j in range(self.count)]
+        elif self.kind == "uniform":
+            out = [K - 1 - (j * K) // self.count for j in range(self.count)]
+        elif self.kind == "start_end":
+            out = list(range(self.start)) + [K - 1 - j for j in range(self.count)]
+        else:
+            out = list(self.steps)
+        bad = [s for s in out if not 0 <= s < K]
+        if bad or self.kind in ("uniform",) and self.count > K or self.kind == "start_end" and self.start + self.count > K:
+            raise ValueError(f"schedule: {self.name!r} needs steps {sorted(set(out))} but sampling has {K} steps "
+                             f"(indices 0..{K - 1})")
+        if len(set(out)) != len(out):
+            raise ValueError(f"schedule: {self.name!r} names a step twice for {K} steps: {sorted(out)}")
+        return sorted(out)
+
+
+# ----------------------------------------------------------------------------- conversions
+def features_to_ik_motions(features: Sequence[np.ndarray], fps: float, offsets: np.ndarray,
+                           sole_offset: float = DEFAULT_SOLE_OFFSET, ik: IKConfig | None = None,
+                           extend: int = 0) -> list[Motion]:
+    """Motions (SMPL rotations by IK on ``offsets``) of raw HumanML3D feature sequences.
+
+    Args:
+        features: per sample, (L_i, 263) raw features (numpy or torch) at ``fps``.
+        fps: their frame rate [Hz] (20).
+        offsets: (24, 3) rest offsets of the skeleton to solve for [m] (the simulated body's).
+        sole_offset: height added to the recovered joints so the feet meet z = 0 [m].
+        ik: IK settings (default: analytic).
+        extend: frames appended at the end by extrapolating the joints at constant velocity
+            (1 to cover the L + 1 frames the features of an L-frame motion need).
+
+    Returns:
+        one Motion of ``L_i + extend`` frames at ``fps`` per sample (Z up, world frame).
+    """
+    out: list[Motion] = []
+    groups: dict[int, list[int]] = {}
+    joints_all = []
+    for i, f in enumerate(features):
+        f = f.detach().cpu().double().numpy() if isinstance(f, torch.Tensor) else np.asarray(f, dtype=np.float64)
+        if f.ndim != 2 or f.shape[1] != humanml3d.FEATURE_DIM:
+            raise ValueError(f"features[{i}]: expected shape (L, {humanml3d.FEATURE_DIM}), got {f.shape}")
+        j = humanml3d.features_to_joints(f, sole_offset)
+        if extend > 0:
+            v = j[-1] - j[-2] if len(j) >= 2 else np.zeros_like(j[-1])
+            j = np.concatenate([j, j[-1] + v * np.arange(1, extend + 1)[:, None, None]], 0)
+        joints_all.append(j)
+        groups.setdefault(len(j), []).append(i)
+    res: dict[int, Motion] = {}
+    for T, idx in groups.items():
+        root, q = ik_from_joints(np.stack([joints_all[i] for i in idx]), offsets, ik)
+        for k, i in enumerate(idx):
+            res[i] = Motion(fps, root[k], q[k], offsets)
+    out = [res[i] for i in range(len(joints_all))]
+    return out
+
+
+def motions_to_features(motions: Sequence[Motion], num_rows: Sequence[int]) -> list[np.ndarray]:
+    """HumanML3D features of motions at the features' rate, ``num_rows[i]`` rows each (a motion
+    short of ``num_rows[i] + 1`` frames is padded with its last frame)."""
+    out = []
+    for i, (m, n) in enumerate(zip(motions, num_rows)):
+        f, _ = humanml3d.motion_to_features(m)
+        if len(f) < n:
+            f = np.concatenate([f, np.repeat(f[-1:], n - len(f), 0)], 0)
+        out.append(f[:n].astype(np.float32))
+    return out
+
+
+# ----------------------------------------------------------------------------- sampler
+@dataclass(frozen=True)
+class PhysDiffConfig:
+    """Settings of :class:`PhysDiffSampler`."""
+
+    schedule: str = "end4"
+    """projection schedule (:meth:`ProjectionSchedule.parse`): 'end4' = End 4 Space 1 (the paper's)"""
+    num_inference_steps: int = 50
+    """sampling steps"""
+    guidance_scale: float = DEFAULT_GUIDANCE_SCALE
+    """classifier-free guidance scale (2.5 = PhysDiff/MDM)"""
+    method: str = ""
+    """reverse step 'ddpm' or 'ddim' ('' = the denoiser's schedule)"""
+    sole_offset: float = DEFAULT_SOLE_OFFSET
+    """height added to recovered joints so the feet meet the ground [m]"""
+    ik: IKConfig = field(default_factory=IKConfig)
+    """inverse kinematics from joints to SMPL rotations"""
+    projector: ProjectorConfig = field(default_factory=ProjectorConfig)
+    """batch size and action mode of the projection"""
+    metrics: PhysicsMetricsConfig = field(default_factory=PhysicsMetricsConfig)
+    """rules of the physics metrics of the outputs"""
+    progress: bool = True
+    """tqdm progress bars"""
+
+    def __post_init__(self) -> None:
+        ProjectionSchedule.parse(self.schedule)
+        if not isinstance(self.num_inference_steps, int) or self.num_inference_steps < 1:
+            raise ValueError(f"PhysDiffConfig.num_inference_steps: expected a positive integer, got {self.num_inference_steps!r}")
+        if self.method not in ("", "ddpm", "ddim"):
+            raise ValueError(f"PhysDiffConfig.method: expected '', 'ddpm' or 'ddim', got {self.method!r}")
+        if not np.isfinite(self.sole_offset):
+            raise ValueError(f"PhysDiffConfig.sole_offset: expected a finite number of metres, got {self.sole_offset!r}")
+
+
+@dataclass
+class SampleResult:
+    """What :meth:`PhysDiffSampler.sample` returns (N samples)."""
+
+    motions: list[Motion]
+    """the N output motions at the features' rate (20 fps), world frame, Z up, on the simulated
+    body's skeleton: simulated when the last projection is at the final step or post-processing,
+    else the final features through IK"""
+    features: list[np.ndarray]
+    """(L_i, 263) raw HumanML3D features of the final samples (of the simulated motion when the
+    output is simulated)"""
+    metrics: PhysicsMetrics
+    """physics metrics of ``motions`` [mm]"""
+    schedule: ProjectionSchedule
+    """the schedule used"""
+    hook_steps: list[int]
+    """step indices where the x0 prediction was projected"""
+    simulated: bool
+    """whether ``motions`` are the simulated ones"""
+    success: np.ndarray | None = None
+    """(N,) bool: the humanoid never failed in any projection (None without physics)"""
+    final_success: np.ndarray | None = None
+    """(N,) bool: no failure in the projection that gave the output (None when not simulated)"""
+    failed_frames: list[list[int]] = field(default_factory=list)
+    """per sample, frames (20 fps) of the last projection where the humanoid failed and was reset"""
+    projections: int = 0
+    """projections run (in the loop and after it)"""
+    timings: dict[str, float] = field(default_factory=dict)
+    """seconds: 'total', 'projection' (IK + simulation + features)"""
+    prompts: list[str] = field(default_factory=list)
+    """the text or action of each sample"""
+
+
+class PhysDiffSampler:
+    """Physics-guided diffusion sampling (see the module docstring).
+
+    Args:
+        generator: the kinematic :class:`MotionGenerator` (its device is used for sampling).
+        projector: the :class:`PhysicsProjector` (default: the shipped policy on ``device``).
+        config: schedule, steps, guidance, IK and metric settings.
+    """
+
+    def __init__(self, generator: MotionGenerator, projector: PhysicsProjector | None = None,
+                 config: PhysDiffConfig = PhysDiffConfig()) -> None:
+        if not isinstance(generator, MotionGenerator):
+            raise ValueError(f"generator: expected a MotionGenerator, got {type(generator).__name__}")
+        self.generator = generator
+        self.config = config
+        self._projector = projector
+
+    @classmethod
+    def from_pretrained(cls, weights: str | Path | None = None, policy: str | Path | None = None,
+                        device: str = "cpu", config: PhysDiffConfig = PhysDiffConfig()) -> "PhysDiffSampler":
+        """Load the denoiser (None = the shipped weights) and the policy (None = the shipped one)."""
+        gen = MotionGenerator.from_checkpoint(weights, device=device)
+        return cls(gen, None if policy is None else PhysicsProjector(policy, device=_sim_device(device), config=config.projector),
+                   config)
+
+    @property
+    def projector(self) -> PhysicsProjector:
+        """The projector (the shipped policy, made on first use)."""
+        if self._projector is None:
+            self._projector = PhysicsProjector(device=_sim_device(str(self.generator.device)), config=self.config.projector)
+        return self._projector
+
+    @property
+    def fps(self) -> float:
+        return self.generator.fps
+
+    @property
+    def max_seconds(self) -> float:
+        """Longest motion the denoiser makes [s]."""
+        return self.generator.max_frames / self.generator.fps
+
+    # -------------------------------------------------------------- checks
+    def check_request(self, texts: Sequence[str] | None, actions: Sequence[str] | None,
+                      seconds: float | Sequence[float]) -> tuple[list[str] | None, list[str] | None, list[int]]:
+        """Validate prompts and lengths before any work; returns (texts, actions, frame counts).
+
+        ``seconds`` is one length for all prompts or one per prompt; each must be > 0 and at most
+        :attr:`max_seconds`.
+        """
+        if texts is None and actions is None:
+            raise ValueError("texts/actions: give text prompts or action names")
+        if texts is not None and actions is not None:
+            raise ValueError("texts/actions: give text prompts or action names, not both")
+        bundle = self.generator.bundle
+        cfg = self.generator.model.config
+        if texts is not None:
+            texts = check_texts(texts)
+            if not cfg.text_dim:
+                raise ValueError("texts: this denoiser was trained without text conditioning; give actions")
+            n = len(texts)
+        else:
+            if isinstance(actions, str):
+                raise ValueError("actions: expected a list of action names, got a single string")
+            actions = list(actions)
+            if not actions:
+                raise ValueError("actions: expected at least one action name")
+            if not cfg.num_actions:
+                raise ValueError("actions: this denoiser was trained without action labels; give texts")
+            bad = [a for a in actions if a not in bundle.actions]
+            if bad:
+                raise ValueError(f"actions: unknown action name(s) {bad}; known: {', '.join(bundle.actions)}")
+            n = len(actions)
+        secs = [seconds] * n if isinstance(seconds, (int, float, np.floating, np.integer)) else list(seconds)
+        if len(secs) != n:
+            raise ValueError(f"seconds: expected one length or {n} (one per prompt), got {len(secs)}")
+        frames = []
+        for i, s in enumerate(secs):
+            if not (isinstance(s, (int, float, np.floating, np.integer)) and np.isfinite(s) and s > 0):
+                raise ValueError(f"seconds[{i}]: expected a length > 0 seconds, got {s!r}")
+            if s > self.max_seconds + 1e-9:
+                raise ValueError(f"seconds[{i}]: expected at most {self.max_seconds:g} s (the model's "
+                                 f"{self.generator.max_frames} frames at {self.fps:g} fps), got {s:g}")
+            f = int(round(s * self.fps))
+            if f < 2:
+                raise ValueError(f"seconds[{i}]: expected at least {2 / self.fps:g} s (2 frames at {self.fps:g} fps), got {s:g}")
+            frames.append(min(f, self.generator.max_frames))
+        return texts, actions, frames
+
+    # -------------------------------------------------------------- projection
+    def project_features(self, features: Sequence[np.ndarray]) -> tuple[list[Motion], list[np.ndarray], np.ndarray, list[list[int]]]:
+        """One physics projection of raw feature sequences (all in one simulated batch).
+
+        Returns:
+            ``(motions, features, success, failed_frames)``: the simulated motions (L_i frames,
+            20 fps), their raw features (L_i, 263), (N,) no-failure flags, failure frames.
+        """
+        rows = [len(f) for f in features]
+        kin = features_to_ik_motions(features, self.fps, self.projector.body.offsets, self.config.sole_offset,
+                                     self.config.ik, extend=1)
+        return self._project_motions(kin, rows)
+
+    def _project_motions(self, kin: list[Motion], rows: list[int]):
+        res = self.projector.project_with_info(kin)
+        feats = motions_to_features(res.motions, rows)
+        motions = [m.slice(0, n) for m, n in zip(res.motions, rows)]
+        failed = [[f for f in ff if f < n] for ff, n in zip(res.failed_frames, rows)]
+        return motions, feats, np.asarray(res.success, dtype=bool), failed
+
+    # -------------------------------------------------------------- sampling
+    def sample(self, texts: Sequence[str] | None = None, actions: Sequence[str] | None = None,
+               seconds: float | Sequence[float] = 4.0, seed: int = 0,
+               schedule: str | ProjectionSchedule | Sequence[int] | None = None) -> SampleResult:
+        """Sample one motion per prompt.
+
+        Args:
+            texts: text prompts (or None).
+            actions: action names (or None); give texts or actions.
+            seconds: length of every motion, or one per prompt [s].
+            seed: seed of the diffusion noise.
+            schedule: overrides ``config.schedule`` (a name, step list or :class:`ProjectionSchedule`).
+
+        Returns:
+            :class:`SampleResult`.
+        """
+        t_all = time.perf_counter()
+        texts, actions, frames = self.check_request(texts, actions, seconds)
+        sched = ProjectionSchedule.parse(self.config.schedule if schedule is None else schedule)
+        K = self.config.num_inference_steps
+        steps = sched.hook_steps(K)
+        physics = sched.kind != "none"
+        projector = self.projector if physics else None  # loaded before sampling starts
+        n = len(frames)
+        state = {"count": 0, "time": 0.0, "success": np.ones(n, dtype=bool), "last": None}
+
+        def hook(x0: torch.Tensor, i: int, t: int) -> torch.Tensor:
+            t0 = time.perf_counter()
+            feats = [x0[b, :frames[b]] for b in range(n)]
+            motions, new, ok, failed = self.project_features(feats)
+            out = x0.clone()
+            for b in range(n):
+                out[b, :frames[b]] = torch.as_tensor(new[b], dtype=x0.dtype, device=x0.device)
+            state["count"] += 1
+            state["success"] &= ok
+            state["last"] = (i, motions, new, ok, failed)
+            state["time"] += time.perf_counter() - t0
+            return out
+
+        feats = self.generator.generate(
+            frames, texts=texts, actions=actions, guidance_scale=self.config.guidance_scale,
+            num_inference_steps=K, method=self.config.method or None,
+            x0_hook=hook if steps else None, hook_steps=steps or None, seed=seed, progress=self.config.progress)
+        simulated = False
+        final_ok, failed = None, []
+        last = state["last"]
+        if last is not None and last[0] == K - 1:
+            # the final step was projected: its output is the simulated motion
+            _, motions, feats, final_ok, failed = last
+            simulated = True
+        elif sched.post_repeats:
+            t0 = time.perf_counter()
+            kin = features_to_ik_motions(feats, self.fps, projector.body.offsets, self.config.sole_offset,
+                                         self.config.ik, extend=1)
+            for _ in range(sched.post_repeats):
+                res = projector.project_with_info(kin)
+                kin = res.motions
+                final_ok = np.asarray(res.success, dtype=bool)
+                state["success"] &= final_ok
+                failed = res.failed_frames
+                state["count"] += 1
+            feats = motions_to_features(kin, frames)
+            motions = [m.slice(0, f) for m, f in zip(kin, frames)]
+            failed = [[x for x in ff if x < f] for ff, f in zip(failed, frames)]
+            state["time"] += time.perf_counter() - t0
+            simulated = True
+        else:
+            offsets = (projector or self.projector).body.offsets if physics else _body_offsets(self._projector)
+            motions = features_to_ik_motions(feats, self.fps, offsets, self.config.sole_offset, self.config.ik)
+        prompts = list(texts if texts is not None else actions)
+        for b, m in enumerate(motions):
+            m.name = f"sample_{b:02d}"
+            m.meta = {"prompt": prompts[b], "schedule": sched.name, "simulated": simulated,
+                      "physics_success": None if final_ok is None else bool(final_ok[b])}
+        body = self._projector.body if self._projector is not None else None
+        metrics = physics_metrics(motions, body=body, config=self.config.metrics)
+        return SampleResult(
+            motions=motions, features=[np.asarray(f, dtype=np.float32) for f in feats], metrics=metrics,
+            schedule=sched, hook_steps=steps, simulated=simulated,
+            success=state["success"].copy() if physics else None, final_success=final_ok,
+            failed_frames=failed, projections=state["count"],
+            timings={"total": time.perf_counter() - t_all, "projection": state["time"]}, prompts=prompts)
+
+
+def _sim_device(device: str) -> str:
+    """The simulator's device name for a torch device ('cuda' -> 'cuda:0')."""
+    d = str(device)
+    return "cuda:0" if d == "cuda" else d
+
+
+def _body_offsets(projector: PhysicsProjector | None) -> np.ndarray:
+    from .body.spec import default_body
+
+    return (projector.body if projector is not None else default_body()).offsets
