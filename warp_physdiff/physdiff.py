@@ -46,7 +46,7 @@ from .motion.ik import IKConfig, ik_from_joints
 from .motion.motion import Motion
 
 __all__ = ["DEFAULT_SOLE_OFFSET", "ProjectionSchedule", "PhysDiffConfig", "SampleResult", "PhysDiffSampler",
-           "features_to_ik_motions", "motions_to_features"]
+           "features_to_ik_motions", "motions_to_features", "check_output_path", "save_result", "metrics_table"]
 
 DEFAULT_SOLE_OFFSET = 0.0426
 """Height of the lowest joint above the ground in standing frames of the corpus [m] (the
@@ -499,3 +499,86 @@ def _body_offsets(projector: PhysicsProjector | None) -> np.ndarray:
     from .body.spec import default_body
 
     return (projector.body if projector is not None else default_body()).offsets
+
+
+# ----------------------------------------------------------------------------- outputs
+OUTPUT_SUFFIXES = {"usd": (".usda", ".usdc", ".usd"), "npz": (".npz",), "gif": (".gif",)}
+
+
+def check_output_path(path: str | Path, kind: str, name: str) -> Path:
+    """``path`` as a Path after checking that it can be written as a ``kind`` file ('usd', 'npz',
+    'gif'); ``name`` (e.g. '--out') is named in the ``ValueError``. Nothing is created."""
+    import os
+
+    suffixes = OUTPUT_SUFFIXES[kind]
+    p = Path(path)
+    if p.suffix.lower() not in suffixes:
+        raise ValueError(f"{name}: expected a file name ending in {' or '.join(suffixes)}, got {str(p)!r}")
+    if p.is_dir():
+        raise ValueError(f"{name}: {str(p)!r} is a directory; expected a file name")
+    if p.exists() and not os.access(p, os.W_OK):
+        raise ValueError(f"{name}: {str(p)!r} exists and is not writable")
+    anc = p.parent
+    while not anc.exists() and anc != anc.parent:
+        anc = anc.parent
+    if not anc.is_dir():
+        raise ValueError(f"{name}: cannot create {str(p)!r}: {str(anc)!r} is not a directory")
+    if not os.access(anc, os.W_OK | os.X_OK):
+        raise ValueError(f"{name}: cannot write {str(p)!r}: directory {str(anc)!r} is not writable")
+    return p
+
+
+def save_result(result: SampleResult, usd: str | Path | None = None, npz: str | Path | None = None,
+                gif: str | Path | None = None, body=None) -> dict[str, list[Path]]:
+    """Write a :class:`SampleResult`: all samples into one USD stage (side by side along +Y), the
+    ``Motion`` batch ``.npz`` (:func:`~warp_physdiff.motion.motion.save_motions`, with per-sample
+    ``penetrate``, ``float``, ``skate``, ``phys_err`` [mm] and ``physics_success``), and one GIF
+    per sample (``FILE.gif`` for one sample, ``FILE_NN.gif`` for several). Returns the paths."""
+    from .motion.motion import save_motions
+
+    written: dict[str, list[Path]] = {}
+    if usd is not None:
+        from .export.usd import UsdExportOptions, export_usd
+
+        written["usd"] = [export_usd(result.motions, usd, UsdExportOptions(body=body))]
+    if npz is not None:
+        ms = result.motions
+        T = max(m.num_frames for m in ms)
+        padded = [m if m.num_frames == T else Motion(m.fps, np.concatenate([m.root_pos, np.repeat(m.root_pos[-1:], T - m.num_frames, 0)]),
+                                                     np.concatenate([m.joint_quat, np.repeat(m.joint_quat[-1:], T - m.num_frames, 0)]),
+                                                     m.offsets, m.name, dict(m.meta, num_frames=m.num_frames)) for m in ms]
+        ok = result.final_success if result.final_success is not None else np.zeros(len(ms), dtype=bool)
+        extra = {"penetrate": result.metrics.penetrate, "float": result.metrics.floating, "skate": result.metrics.skate,
+                 "phys_err": result.metrics.phys_err, "physics_success": np.asarray(ok, dtype=bool),
+                 "simulated": np.full(len(ms), result.simulated), "num_frames": np.array([m.num_frames for m in ms])}
+        written["npz"] = [save_motions(padded, npz, extra)]
+    if gif is not None:
+        from .export.render import RenderConfig, render_gif
+
+        gif = Path(gif)
+        paths = [gif] if len(result.motions) == 1 else [gif.with_name(f"{gif.stem}_{i:02d}.gif") for i in range(len(result.motions))]
+        written["gif"] = [render_gif(m, p, RenderConfig(title=f"{m.name}: {m.meta.get('prompt', '')}"), body=body)
+                          for m, p in zip(result.motions, paths)]
+    return written
+
+
+def metrics_table(result: SampleResult) -> str:
+    """A markdown table of each sample's physics metrics [mm] and projection outcome."""
+    lines = ["| sample | prompt | Penetrate | Float | Skate | Phys-Err | projection |",
+             "|---|---|---:|---:|---:|---:|---|"]
+    pm = result.metrics
+    for i, m in enumerate(result.motions):
+        if result.success is None:
+            proj = "none (kinematic)"
+        else:
+            ok_final = result.final_success is None or bool(result.final_success[i])
+            if bool(result.success[i]):
+                proj = f"ok ({result.projections} projections)"
+            elif ok_final:
+                proj = f"fell in an earlier projection, final ok ({result.projections} projections)"
+            else:
+                fr = result.failed_frames[i] if i < len(result.failed_frames) else []
+                proj = f"FAILED: fell, reset at frames {fr[:6]}{'...' if len(fr) > 6 else ''}"
+        lines.append(f"| {i} | {result.prompts[i]} | {pm.penetrate[i]:.1f} | {pm.floating[i]:.1f} | {pm.skate[i]:.1f} | "
+                     f"{pm.phys_err[i]:.1f} | {proj} |")
+    return "\n".join(lines)
