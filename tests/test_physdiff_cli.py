@@ -1,0 +1,143 @@
+"""The ``sample`` and ``export-policy`` commands: bad input is refused before any work, outputs
+are written, and the exported policy acts like the checkpoint it came from."""
+
+from __future__ import annotations
+
+import dataclasses
+import importlib.util
+import os
+import sys
+
+import numpy as np
+import pytest
+import torch
+
+from warp_physdiff.cli import main
+from warp_physdiff.diffusion.checkpoint import save_checkpoint
+from warp_physdiff.imitation.export import SHIPPED_POLICY, export_policy, load_policy
+from warp_physdiff.imitation.projector import PhysicsProjector
+
+from conftest import REPO
+
+RUN = REPO / "training" / "imitation"
+
+
+@pytest.fixture(scope="module")
+def weights(tmp_path_factory):
+    """A small untrained denoiser written as an exported weights file (see examples/demo.py)."""
+    spec = importlib.util.spec_from_file_location("physdiff_demo_cli", REPO / "examples" / "demo.py")
+    demo = importlib.util.module_from_spec(spec)
+    sys.modules["physdiff_demo_cli"] = demo
+    spec.loader.exec_module(demo)
+    b = demo.untrained_generator().bundle
+    path = tmp_path_factory.mktemp("w") / "denoiser.pt"
+    save_checkpoint(path, {"denoiser": b.model.config.to_dict(), "scheduler": dataclasses.asdict(b.scheduler_config),
+                           "actions": b.actions, "text_model": b.text_model, "mean": b.mean, "std": b.std,
+                           "fps": b.fps, "model": b.model.state_dict()})
+    return path
+
+
+def _err(capsys):
+    return capsys.readouterr().err
+
+
+@pytest.mark.parametrize("argv, message", [
+    (["--text", "   "], "--text: empty prompt"),
+    (["--action", ""], "--action: empty action name"),
+    (["--action", "stand", "--length", "0"], "--length: expected a length > 0"),
+    (["--action", "stand", "--length", "-1"], "--length: expected a length > 0"),
+    (["--action", "stand", "--num-samples", "0"], "--num-samples: expected a positive integer"),
+    (["--action", "stand", "--schedule", "sometimes"], "schedule: expected"),
+    (["--action", "stand", "--schedule", "end60"], "needs steps"),
+    (["--action", "stand", "--out", "motion.txt"], "--out: expected a file name ending in .usda"),
+    (["--action", "stand", "--gif", "a.png"], "--gif: expected a file name ending in .gif"),
+])
+def test_sample_refuses_bad_input_before_loading(argv, message, capsys, tmp_path):
+    # a denoiser path that does not exist: the argument errors come before any loading
+    rc = main(["sample", "--weights", str(tmp_path / "missing.pt"), *argv])
+    assert rc == 2
+    assert message in _err(capsys)
+
+
+def test_sample_refuses_unwritable_output(weights, capsys, tmp_path):
+    blocker = tmp_path / "file"
+    blocker.write_text("x")
+    rc = main(["sample", "--weights", str(weights), "--action", "stand", "--npz", str(blocker / "out.npz")])
+    assert rc == 2 and "--npz: cannot create" in _err(capsys)
+    rc = main(["sample", "--weights", str(weights), "--action", "stand", "--gif", str(tmp_path)])
+    assert rc == 2 and "--gif: expected a file name ending in .gif" in _err(capsys)
+
+
+def test_sample_refuses_read_only_folder(weights, capsys, tmp_path):
+    ro = tmp_path / "ro"
+    ro.mkdir()
+    os.chmod(ro, 0o500)
+    try:
+        if os.access(ro, os.W_OK):  # running as a user who can write anyway (root)
+            pytest.skip("directory permissions are not enforced for this user")
+        rc = main(["sample", "--weights", str(weights), "--action", "stand", "--out", str(ro / "a.usda")])
+        assert rc == 2 and "--out: cannot write" in _err(capsys)
+    finally:
+        os.chmod(ro, 0o700)
+
+
+@pytest.mark.parametrize("argv, message", [
+    (["--action", "dance"], "actions: unknown action name(s) ['dance']; known: stand"),
+    (["--action", "stand", "--length", "3.5"], "seconds[0]: expected at most 3 s"),
+    (["--text", "a person walks"], "texts: this denoiser was trained without text conditioning"),
+])
+def test_sample_refuses_what_the_model_cannot_do(weights, argv, message, capsys, tmp_path):
+    out = tmp_path / "x.npz"
+    rc = main(["sample", "--weights", str(weights), "--npz", str(out), "--no-progress", *argv])
+    assert rc == 2
+    assert message in _err(capsys)
+    assert not out.exists()
+
+
+def test_sample_writes_outputs(weights, capsys, tmp_path):
+    rc = main(["sample", "--weights", str(weights), "--action", "stand", "--length", "1", "--num-samples", "2",
+               "--steps", "4", "--schedule", "end1", "--npz", str(tmp_path / "s.npz"), "--out", str(tmp_path / "s.usda"),
+               "--no-progress"])
+    assert rc == 0
+    out = capsys.readouterr().out
+    assert "| 0 | stand |" in out and "| 1 | stand |" in out and "projections at steps [3]" in out
+    with np.load(tmp_path / "s.npz") as z:
+        assert z["joints"].shape == (2, 20, 24, 3)
+    assert (tmp_path / "s.usda").is_file()
+
+
+def test_export_policy_matches_the_checkpoint(tmp_path, capsys):
+    assert main(["export-policy", "--run", str(RUN), "--out", str(tmp_path / "pol")]) == 0
+    files = {p.name: p.stat().st_size for p in (tmp_path / "pol").iterdir()}
+    assert set(files) == {"policy.pt", "config.json", "NOTICE.md"}
+    assert sum(files.values()) < 20e6
+    data = torch.load(tmp_path / "pol" / "policy.pt", weights_only=True)
+    assert data["epoch"] == 197 and not any(k.startswith("critic.") for k in data["weights"])
+    notice = (tmp_path / "pol" / "NOTICE.md").read_text()
+    assert "non-commercial" in notice and "epoch 197" in notice
+    exported, cfg_e, info = load_policy(tmp_path / "pol")
+    full, cfg_c, _ = load_policy(RUN)
+    assert cfg_e == cfg_c and info["epoch"] == 197
+    obs = torch.randn(16, full.obs_dim, generator=torch.Generator().manual_seed(0)) * 2
+    torch.testing.assert_close(exported.act(obs), full.act(obs), rtol=0, atol=0)
+    # the projector takes the exported folder (its env config included) and ships it by default
+    proj = PhysicsProjector(tmp_path / "pol")
+    assert proj.env_config == cfg_c and proj.policy_info["epoch"] == 197
+    shipped = PhysicsProjector()
+    assert shipped.policy_info["source"] == str(SHIPPED_POLICY)
+    torch.testing.assert_close(shipped.policy.act(obs), full.act(obs), rtol=0, atol=0)
+
+
+def test_export_policy_float16_and_bad_input(tmp_path):
+    out = export_policy(RUN, tmp_path / "half", dtype="float16")
+    assert (out / "policy.pt").stat().st_size < 6e6
+    half, _, _ = load_policy(out)
+    full, _, _ = load_policy(RUN)
+    obs = torch.randn(8, full.obs_dim, generator=torch.Generator().manual_seed(1))
+    assert (half.act(obs) - full.act(obs)).abs().max() < 5e-2
+    with pytest.raises(ValueError, match="dtype"):
+        export_policy(RUN, tmp_path / "x", dtype="int8")
+    with pytest.raises(ValueError, match="run: expected a PPO checkpoint folder"):
+        export_policy(tmp_path, tmp_path / "y")
+    with pytest.raises(ValueError, match="does not exist"):
+        load_policy(tmp_path / "nowhere")
