@@ -161,7 +161,7 @@ def main() -> None:
             m = pm.mean()
             rows.append({"row": name, "schedule": sched, **{k: float(v) for k, v in q.items()},
                          **{k: m[k] for k in ("Penetrate", "Float", "Skate", "Phys-Err")},
-                         "success": float(ok.mean()), "seconds": secs})
+                         "success": float(ok.mean()) if sched not in (None, "none") else None, "seconds": secs})
             print(f"  [{exp}] {name}: done in {secs:.0f} s", flush=True)
         out_rows[exp] = rows
         print(f"\n### {exp}\n")
