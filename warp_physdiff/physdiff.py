@@ -103,7 +103,7 @@ class ProjectionSchedule:
             except (TypeError, ValueError):
                 raise ValueError(f"schedule: expected {_SCHEDULE_FORMS}; got {text!r}") from None
             return ProjectionSchedule("steps", count=len(steps), steps=steps)
-        s = text.strip().lower().replace(" ", "").replace("_", "").replace(",", ",")
+        s = text.strip().lower().replace(" ", "").replace("_", "")
         if s in ("none", "kinematic", "off"):
             return ProjectionSchedule("none", count=0)
         m = re.fullmatch(r"end(\d+)(?:space(\d+))?", s)
@@ -170,7 +170,7 @@ class ProjectionSchedule:
         else:
             out = list(self.steps)
         bad = [s for s in out if not 0 <= s < K]
-        if bad or self.kind in ("uniform",) and self.count > K or self.kind == "start_end" and self.start + self.count > K:
+        if bad or (self.kind == "uniform" and self.count > K) or (self.kind == "start_end" and self.start + self.count > K):
             raise ValueError(f"schedule: {self.name!r} needs steps {sorted(set(out))} but sampling has {K} steps "
                              f"(indices 0..{K - 1})")
         if len(set(out)) != len(out):
@@ -196,7 +196,6 @@ def features_to_ik_motions(features: Sequence[np.ndarray], fps: float, offsets: 
     Returns:
         one Motion of ``L_i + extend`` frames at ``fps`` per sample (Z up, world frame).
     """
-    out: list[Motion] = []
     groups: dict[int, list[int]] = {}
     joints_all = []
     for i, f in enumerate(features):
@@ -214,8 +213,7 @@ def features_to_ik_motions(features: Sequence[np.ndarray], fps: float, offsets: 
         root, q = ik_from_joints(np.stack([joints_all[i] for i in idx]), offsets, ik)
         for k, i in enumerate(idx):
             res[i] = Motion(fps, root[k], q[k], offsets)
-    out = [res[i] for i in range(len(joints_all))]
-    return out
+    return [res[i] for i in range(len(joints_all))]
 
 
 def motions_to_features(motions: Sequence[Motion], num_rows: Sequence[int]) -> list[np.ndarray]:
