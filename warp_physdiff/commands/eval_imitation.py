@@ -15,7 +15,7 @@ def register(sub) -> None:
     p.add_argument("--corpus", required=True, metavar="DIR", help="corpus folder (index.json, motions/)")
     p.add_argument("--split", default="test", choices=("train", "val", "test"), help="split (default test)")
     p.add_argument("--policy", default=None, metavar="DIR",
-                   help="PPO checkpoint folder, or 'zero' for zero actions (default: the shipped policy)")
+                   help="policy folder (exported, PPO checkpoint or run), or 'zero' for zero actions (default: the shipped policy)")
     p.add_argument("--device", default="cpu", help="Warp device: cpu, cuda:0 (default cpu)")
     p.add_argument("--no-residual", action="store_true", help="zero the policy's residual root wrench")
     p.add_argument("--both", action="store_true", help="evaluate with and without the residual wrench")

@@ -9,16 +9,14 @@ __all__ = ["register", "policy_argument"]
 
 def policy_argument(value: str | None):
     """The ``--policy`` value as :func:`~warp_physdiff.imitation.evaluation.load_policy` takes it:
-    a checkpoint folder, ``zero`` (zero actions: PD on the reference, no wrench) or, when not
-    given, the policy shipped in ``warp_physdiff/assets/imitation`` if there is one."""
+    a policy folder (exported, checkpoint or run), ``zero`` (zero actions: PD on the reference, no
+    wrench) or, when not given, the policy shipped in ``warp_physdiff/assets/imitation``."""
     from pathlib import Path
 
+    from ..imitation.export import SHIPPED_POLICY
+
     if value is None:
-        shipped = Path(__file__).resolve().parents[1] / "assets" / "imitation"
-        if (shipped / "manifest.json").is_file():
-            return shipped
-        raise ValueError("--policy: no policy is shipped with the package; pass a checkpoint folder "
-                         "(e.g. training/imitation/checkpoints/epoch_NNNNNN) or 'zero'")
+        return Path(SHIPPED_POLICY)
     if value == "zero":
         return None
     return Path(value)
@@ -32,7 +30,7 @@ def register(sub) -> None:
     p.add_argument("--motion", required=True, metavar="FILE", help="reference motion (.npz Motion or .bvh)")
     p.add_argument("--out", required=True, metavar="SIM.npz", help="output file")
     p.add_argument("--policy", default=None, metavar="DIR",
-                   help="PPO checkpoint folder, or 'zero' for zero actions (default: the shipped policy)")
+                   help="policy folder (exported, PPO checkpoint or run), or 'zero' for zero actions (default: the shipped policy)")
     p.add_argument("--device", default="cpu", help="Warp device: cpu, cuda:0 (default cpu)")
     p.add_argument("--no-residual", action="store_true", help="zero the policy's residual root wrench")
     p.set_defaults(func=run)

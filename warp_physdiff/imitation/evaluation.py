@@ -36,7 +36,7 @@ from ..body import skeleton
 from ..body.spec import BodySpec, default_body
 from ..metrics.physics import PhysicsMetrics, physics_metrics
 from ..motion.motion import Motion
-from ..policy import ActorCritic, load_actor_critic
+from ..policy import ActorCritic
 from .env import ACT_DIM, NUM_JOINT_ACTIONS, ImitationEnv, ImitationEnvConfig
 from .library import MotionLibrary
 from .training import torch_device
@@ -187,33 +187,26 @@ def load_policy(policy: ActorCritic | str | Path | None, env_config: ImitationEn
                 ) -> tuple[ActorCritic | None, ImitationEnvConfig, dict]:
     """The policy, the env settings it was trained with and a description of it.
 
-    ``policy`` is an :class:`ActorCritic`, a PPO checkpoint folder (its env settings are read
-    from it unless ``env_config`` is given) or None (zero actions).
+    ``policy`` is an :class:`ActorCritic`, a folder :func:`.export.load_policy` reads (an exported
+    policy, a PPO checkpoint or a run folder; its env settings are used unless ``env_config`` is
+    given) or None (zero actions).
     """
     info: dict = {"policy": None, "epoch": None}
     if isinstance(policy, (str, Path)):
-        folder = Path(policy)
-        if not (folder / "manifest.json").is_file():
-            raise ValueError(f"policy: expected a checkpoint folder with manifest.json, got {str(folder)!r}")
-        model, extra = load_actor_critic(folder, device="cpu")
-        if env_config is None and "env" in extra:
-            env_config = ImitationEnvConfig.from_dict(extra["env"]["config"])
-        info = {"policy": folder.name, "epoch": _checkpoint_epoch(folder)}
+        from .export import load_policy as load_policy_folder
+
+        try:
+            model, trained_config, meta = load_policy_folder(policy)
+        except ValueError as exc:
+            raise ValueError(f"policy: {exc}") from exc
+        env_config = env_config or trained_config
+        info = {"policy": Path(policy).name, "epoch": meta.get("epoch")}
         policy = model
     elif policy is not None and not isinstance(policy, ActorCritic):
         raise ValueError(f"policy: expected an ActorCritic, a checkpoint folder or None, got {type(policy).__name__}")
     if policy is not None and policy.act_dim != ACT_DIM:
         raise ValueError(f"policy: expected act_dim {ACT_DIM}, got {policy.act_dim}")
     return policy, env_config or ImitationEnvConfig(), info
-
-
-def _checkpoint_epoch(folder: Path) -> int | None:
-    try:
-        state = json.loads((folder / "manifest.json").read_text())["state"]["__dict__"]
-        return int(state["epoch"])
-    except (KeyError, TypeError, ValueError):
-        stem = folder.name.rsplit("_", 1)[-1]
-        return int(stem) if stem.isdigit() else None
 
 
 # ---------------------------------------------------------------------------------- rollout
