@@ -40,3 +40,17 @@ def cuda_available() -> bool:
         return wp.is_cuda_available()
     except Exception:  # pragma: no cover
         return False
+
+
+@pytest.fixture(scope="module")
+def one_torch_thread():
+    """Small tensors: one torch thread is much faster than several on a shared machine.
+
+    Use with ``pytestmark = pytest.mark.usefixtures("one_torch_thread")``.
+    """
+    import torch
+
+    n = torch.get_num_threads()
+    torch.set_num_threads(1)
+    yield
+    torch.set_num_threads(n)

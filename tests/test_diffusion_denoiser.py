@@ -14,12 +14,7 @@ SMALL = DenoiserConfig(feature_dim=263, max_frames=32, width=32, layers=2, heads
                        text_dim=8, num_actions=3)
 
 
-@pytest.fixture(autouse=True)
-def one_thread():
-    n = torch.get_num_threads()
-    torch.set_num_threads(1)
-    yield
-    torch.set_num_threads(n)
+pytestmark = pytest.mark.usefixtures("one_torch_thread")
 
 
 def _model(seed=0, cfg=SMALL):

@@ -18,12 +18,7 @@ from warp_physdiff.diffusion.train import TrainConfig, train_denoiser
 TINY = DenoiserConfig(max_frames=40, width=64, layers=2, heads=2, ff_width=128, dropout=0.0)
 
 
-@pytest.fixture(autouse=True)
-def one_thread():
-    n = torch.get_num_threads()
-    torch.set_num_threads(1)
-    yield
-    torch.set_num_threads(n)
+pytestmark = pytest.mark.usefixtures("one_torch_thread")
 
 
 def _cfg(corpus, out, **kw):

@@ -21,13 +21,7 @@ from warp_physdiff.policy.checkpoint import save_checkpoint
 from conftest import REPO
 
 
-@pytest.fixture(autouse=True, scope="module")
-def _one_torch_thread():
-    """Small tensors: one torch thread is much faster than several on a shared machine."""
-    n = torch.get_num_threads()
-    torch.set_num_threads(1)
-    yield
-    torch.set_num_threads(n)
+pytestmark = pytest.mark.usefixtures("one_torch_thread")
 
 
 def _tiny_policy(seed=0, wrench_bias=0.0) -> ActorCritic:

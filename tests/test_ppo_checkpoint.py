@@ -12,13 +12,7 @@ from warp_physdiff.policy import (ActorCritic, Args, Trainer, latest_checkpoint,
                                   load_checkpoint, save_checkpoint, train)
 
 
-@pytest.fixture(autouse=True, scope="module")
-def _one_torch_thread():
-    """Small tensors: one torch thread is much faster than several on a shared machine."""
-    n = torch.get_num_threads()
-    torch.set_num_threads(1)
-    yield
-    torch.set_num_threads(n)
+pytestmark = pytest.mark.usefixtures("one_torch_thread")
 
 SMALL = Args(seed=3, epochs=4, num_steps=8, update_epochs=2, minibatch_size=64, hidden=(32, 32),
              policy_lr=1e-3, value_lr=1e-3, checkpoint_every=2, progress_bar=False)

@@ -27,13 +27,7 @@ from warp_physdiff.policy import (Distributed, ObsNormalizer, Trainer, latest_ch
 HERE = Path(__file__).resolve().parent
 
 
-@pytest.fixture(autouse=True, scope="module")
-def _one_torch_thread():
-    """Small tensors: one torch thread is much faster than several on a shared machine."""
-    n = torch.get_num_threads()
-    torch.set_num_threads(1)
-    yield
-    torch.set_num_threads(n)
+pytestmark = pytest.mark.usefixtures("one_torch_thread")
 
 
 def test_local_share_maps_global_samples_to_their_rank():

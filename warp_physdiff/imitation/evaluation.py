@@ -25,7 +25,6 @@ Metrics (per clip, then the mean over clips, each clip weighing the same):
 
 from __future__ import annotations
 
-import json
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -37,9 +36,8 @@ from ..body.spec import BodySpec, default_body
 from ..metrics.physics import PhysicsMetrics, physics_metrics
 from ..motion.motion import Motion
 from ..policy import ActorCritic
-from .env import ACT_DIM, NUM_JOINT_ACTIONS, ImitationEnv, ImitationEnvConfig
-from .library import MotionLibrary
-from .training import torch_device
+from .env import ACT_DIM, ImitationEnvConfig
+from .tracking import SIM_FPS, track_clips
 
 __all__ = [
     "SIM_FPS",
@@ -57,8 +55,6 @@ __all__ = [
     "format_tables",
 ]
 
-SIM_FPS = 30.0
-"""The policy's rate [Hz]; references must be at it."""
 MIN_FRAMES = 3
 """Fewest reference frames a clip needs (a step, and one acceleration sample)."""
 MAX_OFFSET_DIFF = 0.02
@@ -232,51 +228,11 @@ def imitate(motions: list[Motion], policy: ActorCritic | str | Path | None = Non
 
 
 def _imitate_batch(motions, policy, device, config, env_config, body) -> ImitationResult:
-    n = len(motions)
-    lib = MotionLibrary(motions, device=torch_device(device), offsets=body.offsets)
-    env = ImitationEnv(lib, num_envs=n, config=env_config, body=body, device=device)
-    dev = env.device
-    if policy is not None:
-        policy = policy.to(dev)
-    gen = torch.Generator(device=dev)
-    gen.manual_seed(config.seed)
-    clips = torch.arange(n, device=dev)
-    obs = env.reset_to(clips, torch.zeros(n, dtype=torch.int64, device=dev), lift=True)
-    lengths = lib.clip_length
-    T = int(lengths.max().item())
-    q_rec = torch.zeros(T, n, env.model.nq, device=dev)
-    fail_rec = torch.zeros(T, n, dtype=torch.bool, device=dev)
-    wrench_rec = torch.zeros(T, n, 6, device=dev)
-    q_rec[0] = env.state.torch().q
-    for t in range(1, T):
-        if policy is None:
-            action = torch.zeros(n, ACT_DIM, device=dev)
-        else:
-            action = policy.act(obs, deterministic=config.deterministic, generator=gen)
-        if not config.residual:
-            action = torch.cat([action[:, :NUM_JOINT_ACTIONS], torch.zeros_like(action[:, NUM_JOINT_ACTIONS:])], -1)
-        obs, _, terminated, _, _ = env.step_no_reset(action)
-        wrench_rec[t] = env._ctrl.root_wrench  # the world wrench applied over this step
-        fail = terminated & (t < lengths)
-        env.reset_envs(fail, clips, torch.full((n,), t, device=dev), lift=True)
-        obs = torch.where(fail[:, None], env.observation(), obs)
-        q_rec[t] = env.state.torch().q
-        fail_rec[t] = fail
-    q_np = q_rec.cpu().numpy().astype(np.float64)
-    fail_np = fail_rec.cpu().numpy()
-    w_np = wrench_rec.cpu().numpy().astype(np.float64)
-    sims, refs, success, failed, wrenches = [], [], [], [], []
-    for i, m in enumerate(motions):
-        L = m.num_frames
-        q = q_np[:L, i]
-        local_dfs = np.concatenate([q[:, None, 3:7], q[:, 7:].reshape(L, 23, 4)], 1)
-        sims.append(Motion(SIM_FPS, q[:, :3], local_dfs[:, skeleton.SMPL_TO_DFS], body.offsets, m.name, dict(m.meta)))
-        refs.append(Motion(SIM_FPS, m.root_pos, m.joint_quat, body.offsets, m.name, dict(m.meta)))
-        frames = np.flatnonzero(fail_np[:L, i])
-        success.append(len(frames) == 0)
-        failed.append(frames)
-        wrenches.append(w_np[:L, i])
-    return ImitationResult(sims, refs, np.array(success, bool), failed, wrenches)
+    roll = track_clips(motions, policy, env_config, body, device, deterministic=config.deterministic,
+                       seed=config.seed, residual=config.residual)
+    refs = [Motion(SIM_FPS, m.root_pos, m.joint_quat, body.offsets, m.name, dict(m.meta)) for m in motions]
+    success = np.array([len(f) == 0 for f in roll.failed_frames], bool)
+    return ImitationResult(roll.simulated, refs, success, roll.failed_frames, roll.residual_wrench)
 
 
 # ---------------------------------------------------------------------------------- metrics

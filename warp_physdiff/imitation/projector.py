@@ -25,21 +25,15 @@ from pathlib import Path
 import numpy as np
 import torch
 
-from ..body import skeleton
 from ..body.spec import BodySpec, default_body
-from ..motion import rotations as rot
 from ..motion.motion import Motion
 from ..motion.ops import resample
 from ..policy import ActorCritic
-from .env import ACT_DIM, ImitationEnv, ImitationEnvConfig
+from .env import ACT_DIM, ImitationEnvConfig
 from .export import SHIPPED_POLICY, load_policy
-from .library import MotionLibrary
-from .training import torch_device
+from .tracking import SIM_FPS, track_clips
 
 __all__ = ["ProjectorConfig", "ProjectionResult", "PhysicsProjector"]
-
-SIM_FPS = 30.0
-
 
 @dataclass(frozen=True)
 class ProjectorConfig:
@@ -128,53 +122,18 @@ class PhysicsProjector:
         sim_in = [m if abs(m.fps - SIM_FPS) < 1e-9 else resample(m, SIM_FPS) for m in motions]
         # a 1-frame motion is simulated for one step (the library needs 2 frames)
         sim_in = [m if m.num_frames >= 2 else resample(m, SIM_FPS, 2) for m in sim_in]
-        n = len(sim_in)
-        lib = MotionLibrary(sim_in, device=torch_device(self.device), offsets=self.body.offsets)
-        env = ImitationEnv(lib, num_envs=n, config=self.env_config, body=self.body, device=self.device)
-        dev = env.device
-        policy = self.policy.to(dev) if self.policy is not None else None
-        gen = torch.Generator(device=dev)
-        gen.manual_seed(self.config.seed)
-        clips = torch.arange(n, device=dev)
-        obs = env.reset_to(clips, torch.zeros(n, dtype=torch.int64, device=dev), lift=True)
-        lengths = lib.clip_length
-        T = int(lengths.max().item())
-        q_rec = torch.zeros(T, n, env.model.nq, device=dev)
-        fail_rec = torch.zeros(T, n, dtype=torch.bool, device=dev)
-        err_rec = torch.zeros(T, n, device=dev)
-        q_rec[0] = env.state.torch().q
-        for t in range(1, T):
-            if policy is None:
-                action = torch.zeros(n, ACT_DIM, device=dev)
-            else:
-                action = policy.act(obs, deterministic=self.config.deterministic, generator=gen)
-            obs, _, terminated, _, info = env.step_no_reset(action)
-            live = t < lengths
-            fail = terminated & live
-            err_rec[t] = info["joint_error"]
-            # failed envs go back onto the reference at this frame and continue
-            env.reset_envs(fail, clips, torch.full((n,), t, device=dev), lift=True)
-            obs = torch.where(fail[:, None], env.observation(), obs)
-            q_rec[t] = env.state.torch().q
-            fail_rec[t] = fail
-        q_np = q_rec.cpu().numpy().astype(np.float64)
-        fail_np = fail_rec.cpu().numpy()
-        err_np = err_rec.cpu().numpy()
+        roll = track_clips(sim_in, self.policy, self.env_config, self.body, self.device,
+                           deterministic=self.config.deterministic, seed=self.config.seed)
         motions_out, success, failed_frames, errors = [], [], [], []
-        for i, (m_in, m_sim) in enumerate(zip(motions, sim_in)):
-            L = m_sim.num_frames
-            q = q_np[:L, i]
-            local_dfs = np.concatenate([q[:, None, 3:7], q[:, 7:].reshape(L, 23, 4)], 1)
-            sim_m = Motion(SIM_FPS, q[:, :3], local_dfs[:, skeleton.SMPL_TO_DFS], self.body.offsets, m_in.name, dict(m_in.meta))
-            if abs(m_in.fps - SIM_FPS) >= 1e-9 or m_in.num_frames != L:
+        for m_in, sim_m, frames, err in zip(motions, roll.simulated, roll.failed_frames, roll.joint_error):
+            if abs(m_in.fps - SIM_FPS) >= 1e-9 or m_in.num_frames != sim_m.num_frames:
                 sim_m = resample(sim_m, m_in.fps, m_in.num_frames)
-            frames = np.flatnonzero(fail_np[:L, i])
             frames_in = sorted({min(int(round(f * m_in.fps / SIM_FPS)), m_in.num_frames - 1) for f in frames})
             sim_m.meta["physics_success"] = bool(len(frames) == 0)
             sim_m.meta["physics_failed_frames"] = frames_in
             motions_out.append(sim_m)
             success.append(len(frames) == 0)
             failed_frames.append(frames_in)
-            errors.append(float(err_np[1:L, i].mean()) if L > 1 else 0.0)
+            errors.append(float(err.mean()) if len(err) else 0.0)
         return ProjectionResult(motions_out, np.array(success, dtype=bool), failed_frames, np.array(errors))
 

@@ -191,7 +191,6 @@ def matrix_to_quat(m):
 
     Uses the numerically stable branch on the largest of (w, x, y, z) (Shepperd's method).
     """
-    xp = _xp(m)
     m00, m01, m02 = m[..., 0, 0], m[..., 0, 1], m[..., 0, 2]
     m10, m11, m12 = m[..., 1, 0], m[..., 1, 1], m[..., 1, 2]
     m20, m21, m22 = m[..., 2, 0], m[..., 2, 1], m[..., 2, 2]
