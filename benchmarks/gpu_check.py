@@ -6,6 +6,11 @@ largest |q_cpu - q_cuda| after 1 control step and after 1 s, then
 ``benchmarks/sim_throughput.py``'s table on CUDA (1 ... 32768 envs).
 
 Usage: ``python benchmarks/gpu_check.py [--quick]`` (needs a CUDA device).
+
+Where Warp's CPU backend is missing on the GPU machine (a Warp install without its CPU compiler),
+record the CPU rollouts elsewhere and compare against the file:
+``python benchmarks/gpu_check.py --save-reference cpu_ref.npz`` (any machine), then
+``python benchmarks/gpu_check.py --reference cpu_ref.npz`` (on the GPU machine).
 """
 
 from __future__ import annotations
@@ -48,31 +53,52 @@ def rollout(device: str, config: SimConfig, steps: int, n: int = 64) -> list[np.
     return out
 
 
-def cpu_cuda_difference(config: SimConfig, steps: int = 30, device: str = "cuda:0") -> tuple[float, float]:
-    """Largest |q_cpu - q_cuda| after the first control step and after ``steps`` steps."""
-    cpu = rollout("cpu", config, steps)
+CASES = (("contacts on", SimConfig()), ("contacts off", SimConfig(contact=False)))
+"""The compared scenes: (name, config)."""
+
+
+def cpu_cuda_difference(config: SimConfig, steps: int = 30, device: str = "cuda:0",
+                        cpu: list[np.ndarray] | None = None) -> tuple[float, float]:
+    """Largest |q_cpu - q_cuda| after the first control step and after ``steps`` steps
+    (``cpu``: the CPU rollout recorded earlier, else it is run here)."""
+    cpu = rollout("cpu", config, steps) if cpu is None else cpu
     gpu = rollout(device, config, steps)
     return float(np.abs(cpu[0] - gpu[0]).max()), float(np.abs(cpu[-1] - gpu[-1]).max())
+
+
+def save_reference(path: str, steps: int = 30) -> None:
+    """Record the CPU rollouts of :data:`CASES` in ``path`` (.npz: ``q_<i>`` (steps, 64, 99))."""
+    np.savez_compressed(path, **{f"q_{i}": np.stack(rollout("cpu", cfg, steps)) for i, (_, cfg) in enumerate(CASES)})
 
 
 def main(argv=None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--quick", action="store_true", help="short throughput runs")
+    parser.add_argument("--save-reference", metavar="NPZ", help="record the CPU rollouts in NPZ and stop")
+    parser.add_argument("--reference", metavar="NPZ", help="compare CUDA against CPU rollouts recorded in NPZ "
+                                                            "(no CPU simulation here)")
     args = parser.parse_args(argv)
     wp.config.quiet = True
     wp.init()
+    if args.save_reference:
+        save_reference(args.save_reference)
+        print(f"wrote {args.save_reference}")
+        return 0
     if not wp.is_cuda_available():
         print("no CUDA device: nothing to compare")
         return 1
     print(f"device: {wp.get_device('cuda:0').name}")
-    for name, cfg in (("contacts on", SimConfig()), ("contacts off", SimConfig(contact=False))):
-        first, last = cpu_cuda_difference(cfg)
+    ref = np.load(args.reference) if args.reference else None
+    for i, (name, cfg) in enumerate(CASES):
+        cpu = list(ref[f"q_{i}"]) if ref is not None else None
+        first, last = cpu_cuda_difference(cfg, cpu=cpu)
         print(f"CPU vs CUDA, 64 envs, {name}: max|dq| after 1 control step {first:.3g}, after 1 s {last:.3g}")
     from sim_throughput import measure_ours, print_table
 
     seconds = 0.5 if args.quick else 3.0
     rows = [measure_ours(n, "cuda:0", seconds) for n in (1, 64, 1024, 8192, 32768)]
-    rows += [measure_ours(n, "cpu", seconds) for n in (1, 1024)]
+    if ref is None:
+        rows += [measure_ours(n, "cpu", seconds) for n in (1, 1024)]
     print_table(rows)
     return 0
 
