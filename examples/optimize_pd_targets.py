@@ -109,7 +109,7 @@ class PDTargetOptimization:
 
 def main(argv=None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--motions", default="/tmp/wpd-data/corpus/motions", help="folder of 30 fps Motion .npz files")
+    parser.add_argument("--motions", default="data/corpus/motions", help="folder of 30 fps Motion .npz files (prepare-data --out data/corpus); a synthetic clip when absent")
     parser.add_argument("--steps", type=int, default=15, help="control steps (clip frames) to optimise")
     parser.add_argument("--iters", type=int, default=40, help="gradient steps")
     parser.add_argument("--lr", type=float, default=0.004, help="Adam learning rate (on quaternion components)")
