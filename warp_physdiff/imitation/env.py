@@ -96,9 +96,8 @@ class ImitationEnvConfig:
         if "reward" in kw:
             kw["reward"] = RewardConfig(**kw["reward"])
         if "sim" in kw:
-            sim = dict(kw["sim"])
-            sim["gravity"] = tuple(sim.get("gravity", SimConfig().gravity))
-            kw["sim"] = SimConfig(**sim)
+            # a saved sim config without ``joint_limits`` ran without them: SimConfig.from_dict
+            kw["sim"] = SimConfig.from_dict(dict(kw["sim"]))
         return ImitationEnvConfig(**kw)
 
     def __post_init__(self) -> None:

@@ -16,7 +16,7 @@ parallel to the world frame in the rest pose.
 
 from __future__ import annotations
 
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, fields
 
 import numpy as np
 import warp as wp
@@ -48,6 +48,11 @@ class SimConfig:
             env and body, the differentiable path's kernels; more threads for GPUs). Same
             dynamics up to float32 rounding. ``Simulator(requires_grad=True)`` always uses
             "levels".
+        joint_limits: enforce ``BodySpec.joint_range`` on every ball joint (per axis of the
+            rotation vector ``log(q)``; one-sided implicit spring-damper, see docs/sim.md).
+            Configs restored by :meth:`from_dict` without this key get False (they ran without).
+        limit_stiffness: spring of a joint limit per axis beyond its range [N m/rad].
+        limit_damping: damper of a joint limit per axis beyond its range [N m s/rad].
     """
 
     substeps: int = 2
@@ -59,13 +64,36 @@ class SimConfig:
     ground_height: float = 0.0
     cuda_graph: bool = True
     kernel_layout: str = "fused"
+    joint_limits: bool = True
+    limit_stiffness: float = 2.0e4
+    limit_damping: float = 100.0
+
+    @staticmethod
+    def from_dict(d: dict) -> "SimConfig":
+        """Rebuild a config from ``dataclasses.asdict`` output (unknown keys raise ``ValueError``).
+
+        A dict without ``joint_limits`` was saved before joint limits existed (the shipped
+        imitation policy and its checkpoints were trained without them), so it gives
+        ``joint_limits=False``; the other missing keys take their defaults."""
+        if not isinstance(d, dict):
+            raise ValueError(f"SimConfig.from_dict: expected a dict, got {type(d).__name__}")
+        names = {f.name for f in fields(SimConfig)}
+        extra = set(d) - names
+        if extra:
+            raise ValueError(f"config: unknown SimConfig fields {sorted(extra)}")
+        kw = dict(d)
+        kw["gravity"] = tuple(kw.get("gravity", SimConfig.gravity))
+        kw.setdefault("joint_limits", False)
+        return SimConfig(**kw)
 
     def __post_init__(self) -> None:
         if not (isinstance(self.substeps, (int, np.integer)) and self.substeps >= 1):
             raise ValueError(f"SimConfig.substeps: expected an integer >= 1, got {self.substeps!r}")
         if len(self.gravity) != 3 or not np.all(np.isfinite(self.gravity)):
             raise ValueError(f"SimConfig.gravity: expected 3 finite numbers, got {self.gravity!r}")
-        for name in ("contact_stiffness", "contact_damping", "friction_vel_eps"):
+        if not isinstance(self.joint_limits, (bool, np.bool_)):
+            raise ValueError(f"SimConfig.joint_limits: expected True or False, got {self.joint_limits!r}")
+        for name in ("contact_stiffness", "contact_damping", "friction_vel_eps", "limit_stiffness", "limit_damping"):
             v = getattr(self, name)
             if not (np.isfinite(v) and v >= 0):
                 raise ValueError(f"SimConfig.{name}: expected a non-negative number, got {v!r}")
@@ -181,6 +209,9 @@ class Model:
         joint_kp: PD stiffness [N m/rad], (B,).
         joint_kd: PD damping [N m s/rad], (B,).
         joint_torque_limit: per-axis limit of the explicit PD torque [N m], (B,).
+        joint_limit_lo: lower per-axis joint range about the body's X, Y, Z axes [rad], (B,) vec3.
+        joint_limit_hi: upper per-axis joint range [rad], (B,) vec3 (``spec.joint_range`` in
+            depth-first order; the root's entry is unused).
         body_point_start: first contact point of each body, (B,) int.
         body_point_count: number of contact points of each body, (B,) int.
         point_pos: contact point in its body's frame [m], (P,) vec3.
@@ -208,6 +239,8 @@ class Model:
     joint_kp: wp.array
     joint_kd: wp.array
     joint_torque_limit: wp.array
+    joint_limit_lo: wp.array
+    joint_limit_hi: wp.array
     body_point_start: wp.array
     body_point_count: wp.array
     point_pos: wp.array
@@ -264,6 +297,11 @@ class Model:
                                  f"expected at most {MAX_POINTS_PER_BODY} (a box has 8, a capsule 2, a sphere 1)")
         if not pts:
             pts, radius, mu = [np.zeros(3)], [0.0], [0.0]
+        jr = np.asarray(spec.joint_range, dtype=np.float64)
+        if jr.shape != (nb, 3, 2) or not np.all(np.isfinite(jr)) or np.any(jr[..., 0] > jr[..., 1]):
+            raise ValueError(f"spec.joint_range: expected finite ({nb}, 3, 2) ranges [rad] with lo <= hi, "
+                             f"got shape {jr.shape}")
+        jr = jr[order]
 
         def arr(x, dtype):
             return wp.array(np.asarray(x), dtype=dtype, device=dev)
@@ -289,6 +327,8 @@ class Model:
             joint_kp=arr(np.asarray(spec.kp, dtype=f32)[order], wp.float32),
             joint_kd=arr(np.asarray(spec.kd, dtype=f32)[order], wp.float32),
             joint_torque_limit=arr(np.asarray(spec.torque_limit, dtype=f32)[order], wp.float32),
+            joint_limit_lo=arr(jr[:, :, 0].astype(f32), wp.vec3),
+            joint_limit_hi=arr(jr[:, :, 1].astype(f32), wp.vec3),
             body_point_start=arr(np.array(start, dtype=np.int32), wp.int32),
             body_point_count=arr(np.array(count, dtype=np.int32), wp.int32),
             point_pos=arr(np.array(pts, dtype=f32), wp.vec3),
