@@ -78,14 +78,16 @@ def _stable_pd(
     qt = wp.normalize(qt)
     e = quat_log(wp.quat_inverse(qj) * qt)
     tau = kp * (e - dt * w) - kd * w
+    # a non-finite target makes the env's state non-finite, so the integrator flags it; the NaN
+    # is applied after the clamp (wp.clamp maps NaN to the lower bound)
+    bad = float(0.0)
     if not ok:
-        # a non-finite target makes the env's state non-finite, so the integrator flags it
-        tau = wp.vec3(wp.nan, wp.nan, wp.nan)
+        bad = wp.nan
     j = 6 + 3 * (b - 1)
     implicit = kd * dt + kp * dt * dt
     if limits_on == 0:
         for i in range(3):
-            tau_out[env, j + i] = wp.clamp(tau[i], -lim, lim)
+            tau_out[env, j + i] = wp.clamp(tau[i], -lim, lim) + bad
         joint_inertia_out[env, b] = wp.vec3(implicit, implicit, implicit)
     else:
         r = quat_log(qj)
@@ -106,7 +108,7 @@ def _stable_pd(
             if over:
                 t_i = t_i - limit_stiffness * beyond - (limit_damping + limit_stiffness * dt) * w[i]
                 inertia[i] = implicit + lim_implicit
-            tau_out[env, j + i] = t_i
+            tau_out[env, j + i] = t_i + bad
         joint_inertia_out[env, b] = inertia
 
 
