@@ -60,6 +60,8 @@ def test_knee_lateral_axis_settles_at_its_limit(layout):
     assert ang[-1] - hi < np.radians(1.0)
     assert np.all(np.isfinite(qd)) and np.abs(qd).max() < 0.05
     free, _ = _knee_lateral(dataclasses.replace(cfg, joint_limits=False), 0.5)
+    print(f"{layout}: knee X {np.degrees(ang[-1]):.4f} deg (equilibrium {np.degrees(expected):.4f}, "
+          f"largest {np.degrees(ang.max()):.4f}); without limits {np.degrees(free[-1]):.4f} deg")
     assert abs(free[-1] - 0.5) < 0.01  # without limits it reaches its target
 
 
@@ -96,6 +98,8 @@ def test_joints_inside_their_ranges_are_bitwise_unaffected():
 
 
 def test_humanoid_drop_comes_to_rest_with_limits():
+    """Dropped from a tilted T-pose with every PD target 0.4 rad about X and Z (beyond the
+    knees' +-5.625 deg, so their limits hold them against the PD): at rest, no NaN."""
     wp.init()
     cfg = SimConfig()
     assert cfg.joint_limits
@@ -105,19 +109,28 @@ def test_humanoid_drop_comes_to_rest_with_limits():
     q[:, 2] += 0.3
     q[:, 3:7] = rot.quat_from_axis_angle(np.tile([0.0, 1.0, 0.0], (2, 1)), np.array([0.4, 0.6]))
     sim.reset(a, np.arange(2), q.astype(np.float32))
+    ctl.joint_target.assign(np.tile(rot.quat_from_rotvec(np.array([0.4, 0.0, 0.4])), (2, 23, 1)).astype(np.float32))
     for _ in range(75):  # 2.5 s
         sim.step(a, b, ctl)
         a, b = b, a
     s = a.numpy()
+    k = 7 + 4 * (KNEE - 1)
+    knee = rot.quat_to_rotvec(s["q"][:, k:k + 4].astype(np.float64))
+    speed = np.linalg.norm(s["body_lin_vel"], axis=-1).max()
+    print("drop with limits: knee rotation vector [deg]", np.degrees(knee).round(3).tolist(), "max speed", speed,
+          "penetration", sim.ground_penetration(a).max())
     assert s["nonfinite"].sum() == 0
-    assert np.linalg.norm(s["body_lin_vel"], axis=-1).max() < 1e-2
+    assert speed < 1e-2
     assert sim.ground_penetration(a).max() < 2e-3
+    assert np.all(np.abs(knee[:, [0, 2]]) < np.radians(5.625 + 1.5))  # held at its limits, not at 23 deg
 
 
 @pytest.mark.parametrize("stiffness", [1.0e3, 1.0e4, 1.0e5, 1.0e6])
 def test_limit_stiffness_sweep_is_stable(stiffness):
     cfg = SimConfig(limit_stiffness=stiffness, **FLOAT)
     ang, qd = _knee_lateral(cfg, 0.5, steps=30)
+    print(f"limit_stiffness {stiffness:g}: knee X {np.degrees(ang[-1]):.4f} deg (equilibrium "
+          f"{np.degrees(_expected(cfg, 0.5)):.4f}, largest {np.degrees(ang.max()):.4f})")
     assert np.all(np.isfinite(ang)) and np.all(np.isfinite(qd))
     hi = np.radians(5.625)
     # never beyond the static deflection by more than the (damped) overshoot of 1 deg
