@@ -161,3 +161,40 @@ def test_shipped_policy_config_runs_without_limits():
     cfg = json.loads(resources.files("warp_physdiff").joinpath("assets/imitation/config.json").read_text())
     assert "joint_limits" not in cfg["env"]["sim"]
     assert ImitationEnvConfig.from_dict(cfg["env"]).sim.joint_limits is False
+
+
+def test_gradient_through_an_active_limit_matches_finite_differences():
+    """d (final knee X angle) / d (its PD target angle) on the tape while the knee stays beyond
+    its +-5.625 deg limit (start 0.15 rad, target 0.5 rad; 2 control steps, no gravity)."""
+    import torch
+
+    from warp_physdiff.sim.torch_bridge import rollout
+
+    wp.init()
+    sim = Simulator(Model.from_spec(default_body(), 1, "cpu", SimConfig(**FLOAT)), requires_grad=True)
+    k = 7 + 4 * (KNEE - 1)
+    q0 = sim.model.rest_q()
+    q0[k:k + 4] = rot.quat_from_axis_angle(np.array([1.0, 0.0, 0.0]), np.array(0.15))
+    q0 = torch.tensor(q0[None], dtype=torch.float32)
+    qd0 = torch.zeros(1, sim.model.nv)
+    wrench = torch.zeros(2, 1, 6)
+
+    def angle(theta):
+        tgt = torch.zeros(2, 1, 23, 4)
+        tgt[..., 0] = 1.0
+        tgt = tgt.clone()
+        tgt[:, 0, KNEE - 1] = torch.stack([torch.cos(theta / 2), torch.sin(theta / 2), torch.zeros(()), torch.zeros(())])
+        r = rollout(sim, q0, qd0, tgt, wrench)
+        quats = r.q[:, 0, k:k + 4]
+        return 2.0 * torch.atan2(quats[:, 1], quats[:, 0])  # (2,) knee X angle after each step
+
+    theta = torch.tensor(0.5, requires_grad=True)
+    path = angle(theta)
+    assert torch.all(path > np.radians(5.625))  # beyond the limit throughout: smooth
+    path[-1].backward()
+    h = 1e-2
+    with torch.no_grad():
+        fd = (angle(torch.tensor(0.5 + h))[-1] - angle(torch.tensor(0.5 - h))[-1]) / (2 * h)
+    print("d knee / d target through the limit: autodiff", theta.grad.item(), "fd", fd.item())
+    assert fd.item() > 0
+    assert abs(theta.grad.item() - fd.item()) <= 0.02 * abs(fd.item())
