@@ -22,6 +22,7 @@ import torch
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 
+from ppo_point_mass import PointMassEnv  # noqa: E402
 from warp_physdiff.policy import Args, init_distributed, train  # noqa: E402
 
 _MASK = 0xFFFFFFFF
@@ -34,19 +35,15 @@ def _hash(x: torch.Tensor) -> torch.Tensor:
     return x ^ (x >> 16)
 
 
-class CounterPointMassEnv:
-    """Point mass reaching a random target (see ``ppo_point_mass.py``), batch-invariant draws."""
+class CounterPointMassEnv(PointMassEnv):
+    """Point mass reaching a random target (``ppo_point_mass.py``) with batch-invariant draws."""
 
     def __init__(self, num_envs: int = 16, horizon: int = 5, seed: int = 0, env_id_offset: int = 0,
                  device: str = "cpu") -> None:
-        self.num_envs, self.obs_dim, self.act_dim = num_envs, 4, 2
-        self.horizon, self.seed = horizon, seed
-        self.device = torch.device(device)
+        super().__init__(num_envs, horizon, seed, device)
+        self.seed = seed
         self.env_ids = torch.arange(num_envs, dtype=torch.int64, device=self.device) + env_id_offset
         self.episode = torch.zeros(num_envs, dtype=torch.int64, device=self.device)
-        self.x = torch.zeros(num_envs, 2, device=self.device)
-        self.g = torch.zeros(num_envs, 2, device=self.device)
-        self.t = torch.zeros(num_envs, dtype=torch.long, device=self.device)
 
     def _uniform(self) -> torch.Tensor:
         """``[B, 4]`` uniforms in [0, 1) of each env's current episode."""
@@ -55,9 +52,6 @@ class CounterPointMassEnv:
                + k * 0x27D4EB2F) & _MASK
         return (_hash(key) & 0xFFFFFF).to(torch.float32) / float(1 << 24)
 
-    def _obs(self) -> torch.Tensor:
-        return torch.cat([self.x, self.g - self.x], -1)
-
     def _reset_mask(self, mask: torch.Tensor) -> None:
         self.episode = self.episode + mask.to(torch.int64)
         u = self._uniform() * 2 - 1
@@ -65,21 +59,6 @@ class CounterPointMassEnv:
         self.x = torch.where(m, u[:, :2], self.x)
         self.g = torch.where(m, u[:, 2:], self.g)
         self.t = torch.where(mask, torch.zeros_like(self.t), self.t)
-
-    def reset(self) -> torch.Tensor:
-        self._reset_mask(torch.ones(self.num_envs, dtype=torch.bool, device=self.device))
-        return self._obs()
-
-    def step(self, action: torch.Tensor):
-        self.x = self.x + 0.1 * action.clamp(-1.0, 1.0)
-        self.t = self.t + 1
-        reward = torch.exp(-4.0 * ((self.g - self.x) ** 2).sum(-1))
-        terminated = self.x.abs().amax(-1) > 2.0
-        truncated = (self.t >= self.horizon) & ~terminated
-        final_obs = self._obs()
-        self._reset_mask(terminated | truncated)
-        info = {"final_obs": final_obs, "log": {"distance": (self.g - self.x).norm(dim=-1).mean()}}
-        return self._obs(), reward, terminated, truncated, info
 
     def state_dict(self) -> dict:
         return {"episode": self.episode.clone(), "x": self.x.clone(), "g": self.g.clone(), "t": self.t.clone()}
