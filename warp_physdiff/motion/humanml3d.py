@@ -68,6 +68,7 @@ __all__ = [
     "recover_root_rot_pos",
     "recover_from_ric",
     "features_to_joints",
+    "feature_rotations",
     "features_to_motion",
     "FeatureStats",
     "compute_stats",
@@ -388,6 +389,29 @@ def _kabsch(a, b):
     D[:, 1, 1] = 1.0
     D[:, 2, 2] = d
     return np.swapaxes(Vt, -1, -2) @ D @ np.swapaxes(U, -1, -2)
+
+
+def feature_rotations(data) -> np.ndarray:
+    """The local joint rotations a clip's features carry in their 6D slice, in our Z-up frame.
+
+    Args:
+        data: (T, 263) features (numpy or torch, not normalised).
+
+    Returns:
+        (T, 22, 4) float64 w-x-y-z local rotations in SMPL order (row 0, the root, is the
+        identity: the features hold only its heading), sign-continuous in time.
+    """
+    if torch is not None and isinstance(data, torch.Tensor):
+        data = data.detach().cpu().double().numpy()
+    data = np.asarray(data, dtype=np.float64)
+    if data.ndim != 2 or data.shape[1] != FEATURE_DIM:
+        raise ValueError(f"data: expected shape (T, {FEATURE_DIM}) for one clip, got {data.shape}")
+    check_finite("data", data)
+    T = data.shape[0]
+    quat = rot.quat_identity((T, NUM_JOINTS))
+    R_yup = rot.sixd_to_matrix(data[:, FEATURE_SLICES["rot6d"]].reshape(T, NUM_JOINTS - 1, 6))
+    quat[:, 1:] = rot.matrix_to_quat(_P.T @ R_yup @ _P)
+    return rot.quat_continuous(quat)
 
 
 def features_to_motion(data, fps: float = 20.0, sole_offset: float = 0.0,

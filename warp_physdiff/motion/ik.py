@@ -147,9 +147,21 @@ def _bend_side(aim, upper, lower, inherited, sin0, eps, sigma=0.0, prior=0.02, s
     return uf[..., :1] * e1 + uf[..., 1:] * e2
 
 
-def _solve_globals(P, offsets, cfg: IKConfig):
+def _swing_from(G0, rest_vec, target, eps):
+    """World rotations (..., 3, 3): ``G0`` turned by the smallest rotation that takes its bone
+    ``G0 @ rest_vec`` onto the direction ``target`` (the twist about the bone is ``G0``'s)."""
+    u = _normalize((G0 @ rest_vec[..., None])[..., 0], eps)
+    v = _normalize(target, eps)
+    q = rot.quat_normalize(torch.cat([1.0 + (u * v).sum(-1, keepdim=True), torch.cross(u, v, dim=-1)], -1), eps)
+    return rot.quat_to_matrix(q) @ G0
+
+
+def _solve_globals(P, offsets, cfg: IKConfig, prior=None):
     """World rotation matrices (..., 24, 3, 3) of the bodies and the root position (..., 3) from
-    joint positions P (..., 22, 3)."""
+    joint positions P (..., 22, 3).
+
+    ``prior``: None, or local rotation matrices (..., 24, 3, 3) whose twist about each bone and
+    whose leaf rotations are kept (see :func:`ik_from_joints`)."""
     eps = cfg.eps
     sin0 = float(np.sin(np.deg2rad(cfg.straight_angle_deg)))
     sigma = float(cfg.twist_smooth_frames)
@@ -206,21 +218,38 @@ def _solve_globals(P, offsets, cfg: IKConfig):
     sh_lat_t = _normalize(sh_t, eps)
     hip_lat_r = _normalize(lat_r, eps)
     sh_lat_r = _normalize(sh_r, eps)
+    par = skeleton.SMPL_PARENTS
+
+    def swing(body: str, child: str) -> torch.Tensor:
+        """The prior's local rotation of ``body`` on its solved parent, swung onto the target bone."""
+        b = _N[body]
+        return _swing_from(R[par[b]] @ prior[..., b, :, :], o(child), aim(body, child), eps)
+
+    def leaf(body: str) -> torch.Tensor:
+        """The solved parent's orientation: with the prior's local rotation, else as the parent."""
+        b = _N[body]
+        return R[par[b]] if prior is None else R[par[b]] @ prior[..., b, :, :]
+
     for name, child, alpha in (("Spine1", "Spine2", 1.0 / 3.0), ("Spine2", "Spine3", 2.0 / 3.0)):
-        side_t = (1 - alpha) * hip_lat_t + alpha * sh_lat_t
-        side_r = (1 - alpha) * hip_lat_r + alpha * sh_lat_r
-        R[_N[name]] = _align(o(child), side_r, aim(name, child), side_t, eps)
+        if prior is None:
+            side_t = (1 - alpha) * hip_lat_t + alpha * sh_lat_t
+            side_r = (1 - alpha) * hip_lat_r + alpha * sh_lat_r
+            R[_N[name]] = _align(o(child), side_r, aim(name, child), side_t, eps)
+        else:
+            R[_N[name]] = swing(name, child)
         place(child, name)
     R[_N["Spine3"]] = _align(o("Neck"), rj("L_Collar") - rj("R_Collar"), aim("Spine3", "Neck"),
                              j("L_Collar") - j("R_Collar"), eps)
     R9 = R[_N["Spine3"]]
     for n in ("Neck", "L_Collar", "R_Collar"):
         place(n, "Spine3")
-    R[_N["Neck"]] = _align(o("Head"), ey, aim("Neck", "Head"), R9[..., :, 1], eps)
-    R[_N["Head"]] = R[_N["Neck"]]
+    R[_N["Neck"]] = (_align(o("Head"), ey, aim("Neck", "Head"), R9[..., :, 1], eps) if prior is None
+                     else swing("Neck", "Head"))
+    R[_N["Head"]] = leaf("Head")
     for s in ("L", "R"):
         collar, shoulder, elbow, wrist = (f"{s}_Collar", f"{s}_Shoulder", f"{s}_Elbow", f"{s}_Wrist")
-        R[_N[collar]] = _align(o(shoulder), ex, aim(collar, shoulder), R9[..., :, 0], eps)
+        R[_N[collar]] = (_align(o(shoulder), ex, aim(collar, shoulder), R9[..., :, 0], eps) if prior is None
+                         else swing(collar, shoulder))
         place(shoulder, collar)
         hinge = -ez if s == "L" else ez  # elbow flexion axis at rest (forearm swings to +X)
         # the straight-arm twist: the collar's hinge axis carried along by the arm's swing
@@ -230,10 +259,14 @@ def _solve_globals(P, offsets, cfg: IKConfig):
                             sigma, cfg.twist_prior, sin_lo)
         side_r = _bend_side(rj(elbow) - rj(shoulder), rj(elbow) - rj(shoulder), rj(wrist) - rj(elbow), hinge,
                             sin0, eps, sin_lo=sin_lo)
-        R[_N[shoulder]] = _align(o(elbow), side_r, aim(shoulder, elbow), side_t, eps)
+        if prior is None:
+            R[_N[shoulder]] = _align(o(elbow), side_r, aim(shoulder, elbow), side_t, eps)
+        else:
+            R[_N[shoulder]] = swing(shoulder, elbow)
         place(elbow, shoulder)
-        R[_N[elbow]] = _align(o(wrist), side_r, aim(elbow, wrist), (R[_N[shoulder]] @ side_r[..., None])[..., 0], eps)
-        R[_N[wrist]] = R[_N[elbow]]
+        R[_N[elbow]] = (_align(o(wrist), side_r, aim(elbow, wrist), (R[_N[shoulder]] @ side_r[..., None])[..., 0], eps)
+                        if prior is None else swing(elbow, wrist))
+        R[_N[wrist]] = leaf(wrist)
         R[_N[f"{s}_Hand"]] = R[_N[wrist]]
 
         hip, knee, ankle, foot = (f"{s}_Hip", f"{s}_Knee", f"{s}_Ankle", f"{s}_Foot")
@@ -242,12 +275,17 @@ def _solve_globals(P, offsets, cfg: IKConfig):
                             cfg.twist_prior, sin_lo)
         side_r = _bend_side(rj(knee) - rj(hip), rj(knee) - rj(hip), rj(ankle) - rj(knee), ey, sin0, eps,
                             sin_lo=sin_lo)
-        R[_N[hip]] = _align(o(knee), side_r, aim(hip, knee), side_t, eps)
+        if prior is None:
+            R[_N[hip]] = _align(o(knee), side_r, aim(hip, knee), side_t, eps)
+        else:
+            R[_N[hip]] = swing(hip, knee)
         place(knee, hip)
-        R[_N[knee]] = _align(o(ankle), side_r, aim(knee, ankle), (R[_N[hip]] @ side_r[..., None])[..., 0], eps)
+        R[_N[knee]] = (_align(o(ankle), side_r, aim(knee, ankle), (R[_N[hip]] @ side_r[..., None])[..., 0], eps)
+                       if prior is None else swing(knee, ankle))
         place(ankle, knee)
-        R[_N[ankle]] = _align(o(foot), ey, aim(ankle, foot), (R[_N[knee]] @ ey[..., None])[..., 0], eps)
-        R[_N[foot]] = R[_N[ankle]]
+        R[_N[ankle]] = (_align(o(foot), ey, aim(ankle, foot), (R[_N[knee]] @ ey[..., None])[..., 0], eps)
+                        if prior is None else swing(ankle, foot))
+        R[_N[foot]] = leaf(foot)
     return torch.stack(R, -3), X[0]
 
 
@@ -353,8 +391,19 @@ def refine_ik(root_pos, joint_quat, targets, weights, iterations: int, learning_
         return (base_p + d_pos).detach(), q.detach()
 
 
-def ik_from_joints(joints, offsets=skeleton.REST_OFFSETS, config: IKConfig | None = None, device=None):
+def ik_from_joints(joints, offsets=skeleton.REST_OFFSETS, config: IKConfig | None = None, device=None,
+                   prior_quat=None):
     """SMPL rotations and root translation from 22 HumanML3D joint positions.
+
+    Positions alone leave some rotations free: the twist of every body about its bone, and the
+    leaf bodies (head, wrists, toes). Without ``prior_quat`` the heuristics of the module
+    docstring fill them in. With ``prior_quat`` (for example the 6D rotations HumanML3D features
+    carry beside their joint positions) each single-child body (spine 1-2, neck, collars, arms,
+    legs, ankles) takes the prior's local rotation on its solved parent, turned by the smallest
+    rotation that aims its bone at the target (so the prior's twist is kept), and the leaves take
+    the prior's local rotation; the pelvis and the chest (several children) are solved as without
+    a prior. For joints made by forward kinematics of ``prior_quat`` on ``offsets`` this returns
+    ``prior_quat`` itself (bodies 0..21; the hands are the identity).
 
     Args:
         joints: (..., T, 22, 3) joint positions in SMPL order (SMPL's first 22 joints), Z up, X
@@ -362,6 +411,8 @@ def ik_from_joints(joints, offsets=skeleton.REST_OFFSETS, config: IKConfig | Non
         offsets: (24, 3) rest offsets of the skeleton to solve for [m].
         config: :class:`IKConfig` (default: analytic only).
         device: torch device to compute on (default: the input tensor's device, or CPU).
+        prior_quat: None, or (..., T, 22 or 24, 4) w-x-y-z local rotations (SMPL order, row 0
+            not used) of the same leading shape as ``joints``, numpy or torch.
 
     Returns:
         ``(root_pos (..., T, 3), joint_quat (..., T, 24, 4))``: the pelvis position [m] and w-x-y-z
@@ -384,8 +435,22 @@ def ik_from_joints(joints, offsets=skeleton.REST_OFFSETS, config: IKConfig | Non
     off = torch.as_tensor(np.array(offsets, dtype=np.float64), dtype=x.dtype, device=x.device)
     if off.shape != (skeleton.NUM_JOINTS, 3):
         raise ValueError(f"offsets: expected shape ({skeleton.NUM_JOINTS}, 3), got {tuple(off.shape)}")
+    prior = None
+    if prior_quat is not None:
+        pq = torch.as_tensor(np.asarray(prior_quat, dtype=np.float64)) if not isinstance(prior_quat, torch.Tensor) else prior_quat
+        if pq.shape[:-2] != x.shape[:-2] or pq.shape[-2] not in (J22, skeleton.NUM_JOINTS) or pq.shape[-1] != 4:
+            raise ValueError(f"prior_quat: expected shape {tuple(x.shape[:-2])} + (22 or 24, 4) to match joints, "
+                             f"got {tuple(pq.shape)}")
+        pq = pq.to(dtype=x.dtype, device=x.device)
+        if not torch.isfinite(pq).all():
+            raise ValueError("prior_quat: non-finite value (NaN or inf)")
+        if pq.shape[-2] == J22:
+            ident = torch.zeros(pq.shape[:-2] + (skeleton.NUM_JOINTS - J22, 4), dtype=x.dtype, device=x.device)
+            ident[..., 0] = 1.0
+            pq = torch.cat([pq, ident], -2)
+        prior = rot.quat_to_matrix(rot.quat_normalize(pq))
     with torch.no_grad():
-        Rg, root = _solve_globals(x, off, cfg)
+        Rg, root = _solve_globals(x, off, cfg, prior)
         q = rot.matrix_to_quat(_globals_to_locals(Rg))
         q = quat_continuous_torch(q, dim=-3)
     if cfg.iterations > 0:
