@@ -181,7 +181,7 @@ class ProjectionSchedule:
 # ----------------------------------------------------------------------------- conversions
 def features_to_ik_motions(features: Sequence[np.ndarray], fps: float, offsets: np.ndarray,
                            sole_offset: float = DEFAULT_SOLE_OFFSET, ik: IKConfig | None = None,
-                           extend: int = 0) -> list[Motion]:
+                           extend: int = 0, keep_rotations: bool = True) -> list[Motion]:
     """Motions (SMPL rotations by IK on ``offsets``) of raw HumanML3D feature sequences.
 
     Args:
@@ -191,26 +191,35 @@ def features_to_ik_motions(features: Sequence[np.ndarray], fps: float, offsets: 
         sole_offset: height added to the recovered joints so the feet meet z = 0 [m].
         ik: IK settings (default: analytic).
         extend: frames appended at the end by extrapolating the joints at constant velocity
-            (1 to cover the L + 1 frames the features of an L-frame motion need).
+            (1 to cover the L + 1 frames the features of an L-frame motion need; the appended
+            frames repeat the last frame's rotations).
+        keep_rotations: the IK keeps the features' own 6D rotations where the joint positions
+            leave the rotations free (twist about each bone, head, wrists, toes:
+            ``ik_from_joints(prior_quat=...)``); False: :func:`ik_from_joints`' heuristics choose them.
 
     Returns:
         one Motion of ``L_i + extend`` frames at ``fps`` per sample (Z up, world frame).
     """
     groups: dict[int, list[int]] = {}
-    joints_all = []
+    joints_all, rots_all = [], []
     for i, f in enumerate(features):
         f = f.detach().cpu().double().numpy() if isinstance(f, torch.Tensor) else np.asarray(f, dtype=np.float64)
         if f.ndim != 2 or f.shape[1] != humanml3d.FEATURE_DIM:
             raise ValueError(f"features[{i}]: expected shape (L, {humanml3d.FEATURE_DIM}), got {f.shape}")
         j = humanml3d.features_to_joints(f, sole_offset)
+        r = humanml3d.feature_rotations(f) if keep_rotations else None
         if extend > 0:
             v = j[-1] - j[-2] if len(j) >= 2 else np.zeros_like(j[-1])
             j = np.concatenate([j, j[-1] + v * np.arange(1, extend + 1)[:, None, None]], 0)
+            if r is not None:
+                r = np.concatenate([r, np.repeat(r[-1:], extend, 0)], 0)
         joints_all.append(j)
+        rots_all.append(r)
         groups.setdefault(len(j), []).append(i)
     res: dict[int, Motion] = {}
     for T, idx in groups.items():
-        root, q = ik_from_joints(np.stack([joints_all[i] for i in idx]), offsets, ik)
+        prior = np.stack([rots_all[i] for i in idx]) if keep_rotations else None
+        root, q = ik_from_joints(np.stack([joints_all[i] for i in idx]), offsets, ik, prior_quat=prior)
         for k, i in enumerate(idx):
             res[i] = Motion(fps, root[k], q[k], offsets)
     return [res[i] for i in range(len(joints_all))]
@@ -245,6 +254,9 @@ class PhysDiffConfig:
     """height added to recovered joints so the feet meet the ground [m]"""
     ik: IKConfig = field(default_factory=IKConfig)
     """inverse kinematics from joints to SMPL rotations"""
+    keep_rotations: bool = True
+    """IK keeps the x0's own 6D rotations where joint positions leave them free (bone twist, leaf
+    bodies); False: the IK's heuristics choose them (the projection then drifts, docs/physdiff.md)"""
     projector: ProjectorConfig = field(default_factory=ProjectorConfig)
     """batch size and action mode of the projection"""
     metrics: PhysicsMetricsConfig = field(default_factory=PhysicsMetricsConfig)
@@ -393,7 +405,7 @@ class PhysDiffSampler:
         """
         rows = [len(f) for f in features]
         kin = features_to_ik_motions(features, self.fps, self.projector.body.offsets, self.config.sole_offset,
-                                     self.config.ik, extend=1)
+                                     self.config.ik, extend=1, keep_rotations=self.config.keep_rotations)
         return self._project_motions(kin, rows)
 
     def _project_motions(self, kin: list[Motion], rows: list[int]):
@@ -456,7 +468,7 @@ class PhysDiffSampler:
         elif sched.post_repeats:
             t0 = time.perf_counter()
             kin = features_to_ik_motions(feats, self.fps, projector.body.offsets, self.config.sole_offset,
-                                         self.config.ik, extend=1)
+                                         self.config.ik, extend=1, keep_rotations=self.config.keep_rotations)
             for _ in range(sched.post_repeats):
                 res = projector.project_with_info(kin)
                 kin = res.motions
@@ -471,7 +483,8 @@ class PhysDiffSampler:
             simulated = True
         else:
             offsets = (projector or self.projector).body.offsets if physics else _body_offsets(self._projector)
-            motions = features_to_ik_motions(feats, self.fps, offsets, self.config.sole_offset, self.config.ik)
+            motions = features_to_ik_motions(feats, self.fps, offsets, self.config.sole_offset, self.config.ik,
+                                             keep_rotations=self.config.keep_rotations)
         prompts = list(texts if texts is not None else actions)
         for b, m in enumerate(motions):
             m.name = f"sample_{b:02d}"

@@ -45,6 +45,8 @@ class ProjectorConfig:
     """act with the policy's mean (True) or sample from it"""
     seed: int = 0
     """seed of the action noise when not deterministic"""
+    residual: bool = True
+    """apply the policy's residual root wrench (False zeroes it: a diagnostic, not PhysDiff's projection)"""
 
 
 @dataclass
@@ -123,7 +125,8 @@ class PhysicsProjector:
         # a 1-frame motion is simulated for one step (the library needs 2 frames)
         sim_in = [m if m.num_frames >= 2 else resample(m, SIM_FPS, 2) for m in sim_in]
         roll = track_clips(sim_in, self.policy, self.env_config, self.body, self.device,
-                           deterministic=self.config.deterministic, seed=self.config.seed)
+                           deterministic=self.config.deterministic, seed=self.config.seed,
+                           residual=self.config.residual)
         motions_out, success, failed_frames, errors = [], [], [], []
         for m_in, sim_m, frames, err in zip(motions, roll.simulated, roll.failed_frames, roll.joint_error):
             if abs(m_in.fps - SIM_FPS) >= 1e-9 or m_in.num_frames != sim_m.num_frames:
