@@ -19,6 +19,9 @@ the test clips' captions (one drawn per clip) or content labels, lengths the cli
     python benchmarks/physdiff_experiments.py --corpus CORPUS --experiment all --device cuda --num 1024
 
 ``--quick``: 32 conditions, motions of at most 2 s, steps 0,1,2,4,8 -- a small CPU run.
+``--repeats R`` samples every row R times (noise seeds ``seed + 1000 r``) and prints mean +- the
+95% half-width ``1.96 std / sqrt(R)``; ``--ik-twist heuristic`` runs the projection as it was
+before the IK kept the x0's own rotations (docs/physdiff.md, "Where the FID went").
 """
 
 from __future__ import annotations
@@ -33,6 +36,7 @@ import torch
 
 from warp_physdiff.imitation.export import SHIPPED_POLICY
 from warp_physdiff.imitation.projector import PhysicsProjector, ProjectorConfig
+from warp_physdiff.metrics import quality
 from warp_physdiff.metrics.data import FeatureSet, load_corpus_features
 from warp_physdiff.metrics.evaluation import ProtocolConfig, action_to_motion_scores, text_to_motion_scores
 from warp_physdiff.metrics.evaluator import Evaluator
@@ -81,9 +85,9 @@ def sample_row(sampler: PhysDiffSampler, schedule: str, texts, actions, frames, 
     return feats, PhysicsMetrics.concatenate(pm), np.concatenate(ok), secs
 
 
-def real_row(ref: FeatureSet, idx, frames, body, sole_offset: float):
+def real_row(ref: FeatureSet, idx, frames, body, sole_offset: float, keep_rotations: bool = True):
     feats = [ref.features[i][:f] for i, f in zip(idx, frames)]
-    motions = features_to_ik_motions(feats, 20.0, body.offsets, sole_offset)
+    motions = features_to_ik_motions(feats, 20.0, body.offsets, sole_offset, keep_rotations=keep_rotations)
     return feats, physics_metrics(motions, body=body)
 
 
@@ -107,14 +111,19 @@ def main() -> None:
     p.add_argument("--plot", default="", help="PNG of the steps experiment")
     p.add_argument("--json", default="", help="write the rows as JSON too")
     p.add_argument("--quick", action="store_true", help="32 conditions, <= 2 s, steps 0,1,2,4,8 (CPU)")
+    p.add_argument("--repeats", type=int, default=1, help="samplings per row (mean and 95%% half-width)")
+    p.add_argument("--ik-twist", default="kept", choices=["kept", "heuristic"],
+                   help="IK of the projection: keep the x0's own rotations where positions leave them free, or not")
     args = p.parse_args()
+    if args.repeats < 1:
+        p.error("--repeats: expected at least 1")
     if args.quick:
         args.num, args.max_seconds, args.steps_list, args.batch = 32, 2.0, "0,1,2,4,8", 32
     torch.manual_seed(args.seed)
     gen = MotionGenerator.from_checkpoint(args.weights or None, device=args.device)
     proj = PhysicsProjector(args.policy or SHIPPED_POLICY,
                             device="cuda:0" if args.device == "cuda" else args.device, config=ProjectorConfig(batch_size=1024))
-    sampler = PhysDiffSampler(gen, proj, PhysDiffConfig(progress=False))
+    sampler = PhysDiffSampler(gen, proj, PhysDiffConfig(progress=False, keep_rotations=args.ik_twist == "kept"))
     ev = Evaluator.load(args.evaluator or None)
     ref = load_corpus_features(args.corpus, "test")
     proto = ProtocolConfig(repeats=1, batch_size=32 if args.num >= 32 else max(2, args.num))
@@ -122,13 +131,22 @@ def main() -> None:
     max_frames = int(min(gen.max_frames, round(args.max_seconds * gen.fps)))
     exps = ["text", "action", "steps", "schedules"] if args.experiment == "all" else [args.experiment]
     header = (f"weights: {args.weights or 'shipped'}; policy epoch {proj.policy_info.get('epoch', '?')}; "
-              f"{args.num} test conditions, <= {max_frames / gen.fps:g} s; 50 steps; device {args.device}")
+              f"{args.num} test conditions, <= {max_frames / gen.fps:g} s; 50 steps; device {args.device}; "
+              f"IK twist {args.ik_twist}; {args.repeats} repetition(s)")
     print(header + "\n")
     out_rows: dict[str, list] = {}
 
-    def text_scores(feats, caps):
+    def text_scores(feats, caps, rep=0):
         fs = FeatureSet([np.asarray(f, np.float32) for f in feats], [[c] for c in caps], [""] * len(feats))
-        return text_to_motion_scores(ev, ref, fs, np.random.default_rng(args.seed), proto, with_multimodality=False)
+        return text_to_motion_scores(ev, ref, fs, np.random.default_rng(args.seed + rep), proto, with_multimodality=False)
+
+    def cell(r, key, d):
+        """``mean`` or ``mean +- half-width`` of a row's metric over its repetitions."""
+        v = r.get(key)
+        if v is None or not np.isfinite(v):
+            return "-"
+        h = r.get(key + " +-")
+        return f"{v:.{d}f}" if not h else f"{v:.{d}f} +- {h:.{d}f}"
 
     for exp in exps:
         rows = []
@@ -148,35 +166,49 @@ def main() -> None:
             schedules = [("Uniform 4", "uniform4"), ("Start 2, End 2", "start2end2"), ("End 4, Space 3", "end4space3"),
                          ("End 4, Space 2", "end4space2"), ("End 4, Space 1", "end4")]
         for name, sched in schedules:
-            if sched is None:
-                feats, pm = real_row(ref, idx, frames, proj.body, sampler.config.sole_offset)
-                ok, secs = np.ones(len(feats), bool), 0.0
-            else:
-                feats, pm, ok, secs = sample_row(sampler, sched, texts, acts, frames, args.batch, args.seed)
-            if exp == "action":
-                fs = FeatureSet([np.asarray(f, np.float32) for f in feats], [[] for _ in feats], list(contents))
-                q = action_to_motion_scores(ev, ref, fs, np.random.default_rng(args.seed), proto)
-            else:
-                q = text_scores(feats, caps)
-            m = pm.mean()
-            rows.append({"row": name, "schedule": sched, **{k: float(v) for k, v in q.items()},
-                         **{k: m[k] for k in ("Penetrate", "Float", "Skate", "Phys-Err")},
-                         "success": float(ok.mean()) if sched not in (None, "none") else None, "seconds": secs})
-            print(f"  [{exp}] {name}: done in {secs:.0f} s", flush=True)
+            reps: list[dict] = []
+            for rep in range(args.repeats):
+                if sched is None:
+                    feats, pm = real_row(ref, idx, frames, proj.body, sampler.config.sole_offset,
+                                         sampler.config.keep_rotations)
+                    ok, secs = np.ones(len(feats), bool), 0.0
+                else:
+                    feats, pm, ok, secs = sample_row(sampler, sched, texts, acts, frames, args.batch,
+                                                     args.seed + 1000 * rep)
+                if exp == "action":
+                    fs = FeatureSet([np.asarray(f, np.float32) for f in feats], [[] for _ in feats], list(contents))
+                    q = action_to_motion_scores(ev, ref, fs, np.random.default_rng(args.seed + rep), proto)
+                else:
+                    q = text_scores(feats, caps, rep)
+                m = pm.mean()
+                reps.append({**{k: float(v) for k, v in q.items()}, **{k: m[k] for k in ("Penetrate", "Float", "Skate", "Phys-Err")},
+                             "success": float(ok.mean()) if sched not in (None, "none") else None, "seconds": secs})
+            row = {"row": name, "schedule": sched, "repeats": [dict(r) for r in reps]}
+            for k in reps[0]:
+                vals = [r[k] for r in reps if r[k] is not None and np.isfinite(r[k])]
+                if not vals:
+                    row[k] = None
+                    continue
+                mean, half = quality.confidence_interval(vals)
+                row[k] = sum(r[k] for r in reps) if k == "seconds" else mean
+                if args.repeats > 1 and k != "seconds":
+                    row[k + " +-"] = half
+            rows.append(row)
+            print(f"  [{exp}] {name}: done in {row['seconds']:.0f} s", flush=True)
         out_rows[exp] = rows
         print(f"\n### {exp}\n")
         if exp == "action":
             print("| | Accuracy | FID | Penetrate | Float | Skate | Phys-Err | projection ok |\n|---|---:|---:|---:|---:|---:|---:|---:|")
             for r in rows:
-                print(f"| {r['row']} | {fmt(r['Accuracy'], 3)} | {fmt(r['FID'])} | {fmt(r['Penetrate'], 1)} | {fmt(r['Float'], 1)} | "
-                      f"{fmt(r['Skate'], 1)} | {fmt(r['Phys-Err'], 1)} | {fmt(r['success'], 2)} |")
+                print(f"| {r['row']} | {cell(r, 'Accuracy', 3)} | {cell(r, 'FID', 2)} | {cell(r, 'Penetrate', 1)} | "
+                      f"{cell(r, 'Float', 1)} | {cell(r, 'Skate', 1)} | {cell(r, 'Phys-Err', 1)} | {cell(r, 'success', 2)} |")
         else:
             print("| | FID | R-Prec top-1 | top-3 | Penetrate | Float | Skate | Phys-Err | projection ok |\n"
                   "|---|---:|---:|---:|---:|---:|---:|---:|---:|")
             for r in rows:
-                print(f"| {r['row']} | {fmt(r['FID'])} | {fmt(r['R-Prec top-1'], 3)} | {fmt(r['R-Prec top-3'], 3)} | "
-                      f"{fmt(r['Penetrate'], 1)} | {fmt(r['Float'], 1)} | {fmt(r['Skate'], 1)} | {fmt(r['Phys-Err'], 1)} | "
-                      f"{fmt(r['success'], 2)} |")
+                print(f"| {r['row']} | {cell(r, 'FID', 2)} | {cell(r, 'R-Prec top-1', 3)} | {cell(r, 'R-Prec top-3', 3)} | "
+                      f"{cell(r, 'Penetrate', 1)} | {cell(r, 'Float', 1)} | {cell(r, 'Skate', 1)} | {cell(r, 'Phys-Err', 1)} | "
+                      f"{cell(r, 'success', 2)} |")
         print()
         if exp == "steps" and args.plot:
             import matplotlib

@@ -1,0 +1,162 @@
+"""The projection's IK keeps the rotations joint positions leave free (bone twist, leaf bodies).
+
+Without this the conversion features -> joints -> IK -> features replaced the x0's 6D rotations by
+the IK's own choice of twist at every projection, and in-loop projections drifted away from the
+corpus (docs/physdiff.md, "Where the FID went").
+"""
+
+from __future__ import annotations
+
+import importlib.util
+import sys
+
+import numpy as np
+import pytest
+
+from warp_physdiff.body import skeleton
+from warp_physdiff.body.spec import default_body
+from warp_physdiff.imitation.projector import ProjectionResult
+from warp_physdiff.motion import humanml3d, ik
+from warp_physdiff.motion import rotations as rot
+from warp_physdiff.motion.motion import Motion, forward_kinematics
+from warp_physdiff.physdiff import PhysDiffConfig, PhysDiffSampler, features_to_ik_motions
+
+from conftest import REPO
+
+pytestmark = pytest.mark.usefixtures("one_torch_thread")
+
+J22 = skeleton.HUMANML3D_NUM_JOINTS
+_N = {n: i for i, n in enumerate(skeleton.SMPL_JOINT_NAMES)}
+
+
+def _angle(a, b):
+    """Rotation angle [rad] between w-x-y-z quaternions (..., 4)."""
+    d = np.abs((np.asarray(a) * np.asarray(b)).sum(-1))
+    return 2.0 * np.arccos(np.clip(d, 0.0, 1.0))
+
+
+def _twisted_motion(T: int = 24, fps: float = 20.0, seed: int = 0) -> Motion:
+    """A smooth motion with sizeable twist about the bones, standing on the ground, hands at rest."""
+    rng = np.random.default_rng(seed)
+    t = np.arange(T) / fps
+    phase = rng.uniform(0, 2 * np.pi, (1, 24, 3))
+    amp = rng.uniform(0.1, 0.5, (1, 24, 3))
+    rv = amp * np.sin(2 * np.pi * 0.7 * t[:, None, None] + phase)
+    q = rot.quat_from_rotvec(rv)
+    q[:, 22:] = [1.0, 0.0, 0.0, 0.0]
+    q[:, 0] = rot.quat_from_rotvec(np.stack([0.05 * np.sin(t), 0.05 * np.cos(t), 0.4 * t], -1))
+    root = np.stack([0.8 * t, 0.1 * np.sin(t), np.full(T, 0.95)], -1)
+    return Motion(fps, root, q, default_body().offsets)
+
+
+def test_prior_rotations_are_recovered_exactly_from_their_joints():
+    m = _twisted_motion()
+    root, q = ik.ik_from_joints(m.joints[:, :J22], m.offsets, prior_quat=m.joint_quat)
+    assert np.abs(root - m.root_pos).max() < 1e-9
+    assert _angle(q[:, :J22], m.joint_quat[:, :J22]).max() < 1e-6
+    # the heuristics cannot know the twist: several degrees off somewhere
+    _, qh = ik.ik_from_joints(m.joints[:, :J22], m.offsets)
+    assert _angle(qh[:, 1:J22], m.joint_quat[:, 1:J22]).max() > np.deg2rad(5.0)
+    # 22 prior rows (as the features carry) give the same; torch input too
+    _, q22 = ik.ik_from_joints(m.joints[:, :J22], m.offsets, prior_quat=m.joint_quat[:, :J22])
+    np.testing.assert_allclose(q22, q, atol=1e-12)
+
+
+def test_prior_twist_is_kept_and_bones_follow_the_targets():
+    m = _twisted_motion(seed=1)
+    rng = np.random.default_rng(2)
+    target = m.joints[:, :J22] + rng.normal(scale=0.02, size=(m.num_frames, J22, 3))
+    root, q = ik.ik_from_joints(target, m.offsets, prior_quat=m.joint_quat)
+    solved = forward_kinematics(root, q, m.offsets)[0]
+    _, g_solved = forward_kinematics(root, q, m.offsets)
+    for body, child in (("L_Shoulder", "L_Elbow"), ("R_Elbow", "R_Wrist"), ("L_Hip", "L_Knee"), ("R_Knee", "R_Ankle")):
+        b, c = _N[body], _N[child]
+        # the bone points from the solved joint at the child's target
+        aim = target[:, c] - solved[:, b]
+        bone = solved[:, c] - solved[:, b]
+        cos = (aim * bone).sum(-1) / np.linalg.norm(aim, axis=-1) / np.linalg.norm(bone, axis=-1)
+        assert cos.min() > 1 - 1e-9, body
+        # against the prior's local rotation on the solved parent the body only swings: no twist
+        # about its bone
+        g0 = rot.quat_mul(g_solved[:, skeleton.SMPL_PARENTS[b]], m.joint_quat[:, b])
+        rel = rot.quat_mul(rot.quat_conj(g0), g_solved[:, b])
+        axis = m.offsets[c] / np.linalg.norm(m.offsets[c])
+        twist = 2 * np.arctan2((rel[:, 1:] * axis).sum(-1), rel[:, 0])
+        assert np.abs((twist + np.pi) % (2 * np.pi) - np.pi).max() < 1e-6, body
+    # leaves keep the prior's local rotation
+    for leaf in ("Head", "L_Wrist", "R_Foot"):
+        assert _angle(q[:, _N[leaf]], m.joint_quat[:, _N[leaf]]).max() < 1e-6
+
+
+def test_bad_prior_raises():
+    j = np.zeros((2, 5, J22, 3))
+    with pytest.raises(ValueError, match="prior_quat: expected shape"):
+        ik.ik_from_joints(j, prior_quat=np.zeros((2, 4, J22, 4)))
+    with pytest.raises(ValueError, match="prior_quat: expected shape"):
+        ik.ik_from_joints(j, prior_quat=np.zeros((2, 5, 21, 4)))
+    bad = np.tile([1.0, 0, 0, 0], (2, 5, J22, 1))
+    bad[0, 1, 3, 2] = np.nan
+    with pytest.raises(ValueError, match="prior_quat: non-finite"):
+        ik.ik_from_joints(j, prior_quat=bad)
+
+
+def test_feature_rotations_are_the_motions_local_rotations():
+    m = _twisted_motion()
+    feats, _ = humanml3d.motion_to_features(m)
+    r = humanml3d.feature_rotations(feats)
+    assert r.shape == (len(feats), J22, 4)
+    assert _angle(r[:, 1:], m.joint_quat[:-1, 1:J22]).max() < 1e-6
+    assert _angle(r[:, 0], np.array([1.0, 0, 0, 0])).max() == 0.0
+    with pytest.raises(ValueError, match=r"data: expected shape \(T, 263\)"):
+        humanml3d.feature_rotations(feats[None])
+
+
+def test_conversion_chain_is_the_identity_on_consistent_features():
+    m = _twisted_motion(T=30)
+    feats, _ = humanml3d.motion_to_features(m)
+    body = default_body()
+    for keep in (True, False):
+        back = features_to_ik_motions([feats], 20.0, body.offsets, 0.0, extend=1, keep_rotations=keep)[0]
+        f2, _ = humanml3d.motion_to_features(back)
+        d6 = np.abs(f2[:, humanml3d.FEATURE_SLICES["rot6d"]] - feats[:, humanml3d.FEATURE_SLICES["rot6d"]]).max()
+        ric = np.abs(f2[:-1, humanml3d.FEATURE_SLICES["ric"]] - feats[:-1, humanml3d.FEATURE_SLICES["ric"]]).max()
+        # positions: exact but for the frame extrapolated at the end, which enters the clip's floor
+        # and the smoothed heading (millimetres)
+        assert ric < 5e-3
+        if keep:
+            assert d6 < 1e-5
+        else:
+            assert d6 > 0.05  # the heuristic twist is not the motion's
+
+
+class _Identity:
+    """A projector that returns its input motions (the conversion chain alone)."""
+
+    def __init__(self):
+        self.body = default_body()
+
+    def project_with_info(self, motions):
+        n = len(motions)
+        return ProjectionResult(list(motions), np.ones(n, bool), [[] for _ in range(n)], np.zeros(n))
+
+
+def _untrained_generator():
+    spec = importlib.util.spec_from_file_location("physdiff_demo_rot", REPO / "examples" / "demo.py")
+    mod = importlib.util.module_from_spec(spec)
+    sys.modules["physdiff_demo_rot"] = mod
+    spec.loader.exec_module(mod)
+    return mod.untrained_generator()
+
+
+def test_sampler_projection_keeps_the_x0_rotations_by_default():
+    assert PhysDiffConfig().keep_rotations
+    gen = _untrained_generator()
+    feats, _ = humanml3d.motion_to_features(_twisted_motion(T=25))
+    sl = humanml3d.FEATURE_SLICES["rot6d"]
+    out = {}
+    for keep in (True, False):
+        s = PhysDiffSampler(gen, _Identity(), PhysDiffConfig(progress=False, keep_rotations=keep))
+        _, new, ok, _ = s.project_features([feats.astype(np.float32)])
+        assert ok.all() and new[0].shape == feats.shape
+        out[keep] = np.abs(new[0][:, sl] - feats[:, sl]).max()
+    assert out[True] < 1e-4 < 0.05 < out[False]
