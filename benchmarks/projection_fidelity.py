@@ -1,7 +1,8 @@
 """Where the physics projection moves motions in the evaluator's eyes: FID, R-Precision and the
 feature groups, with real test motions and (``--generated``) with the denoiser's samples.
 
-Real test motions (no diffusion) go through the projection's steps and come back as features:
+Real test motions (no diffusion; the first ``--max-seconds`` of each clip, its features made on
+that window) go through the projection's steps and come back as features:
 
 - ``IK -> FK``: features -> joints (sole offset restored) -> IK on the simulated body -> forward
   kinematics -> features (the conversion alone, no simulator);
@@ -35,6 +36,7 @@ from __future__ import annotations
 import argparse
 import dataclasses
 import time
+from pathlib import Path
 
 import numpy as np
 import torch
@@ -46,7 +48,8 @@ from warp_physdiff.metrics.data import FeatureSet, load_corpus_features, load_no
 from warp_physdiff.metrics.evaluation import ProtocolConfig, text_to_motion_scores
 from warp_physdiff.metrics.evaluator import Evaluator
 from warp_physdiff.metrics.physics import physics_metrics
-from warp_physdiff.motion.humanml3d import FEATURE_SLICES
+from warp_physdiff.motion.humanml3d import FEATURE_SLICES, motion_to_features
+from warp_physdiff.motion.motion import Motion
 from warp_physdiff.physdiff import (DEFAULT_SOLE_OFFSET, PhysDiffConfig, PhysDiffSampler, features_to_ik_motions,
                                     motions_to_features)
 
@@ -96,12 +99,20 @@ def fmt(x, d=2):
     return "-" if x is None or not np.isfinite(x) else f"{x:.{d}f}"
 
 
+def window_features(corpus: str, clip_id: str, seconds: float) -> np.ndarray:
+    """Features (rows, 263) of the first ``seconds`` of a corpus motion, canonicalised on that window
+    (so that the floor and the smoothed heading are the window's, as a generated clip's are)."""
+    m = Motion.load(Path(corpus) / "motions" / f"{clip_id}.npz")
+    n = min(m.num_frames, int(round(seconds * m.fps)) + 1)
+    return motion_to_features(m.slice(0, n))[0]
+
+
 def real_section(args, sc: Scorer, proj: PhysicsProjector, ref: FeatureSet, std: np.ndarray):
     rng = np.random.default_rng(args.seed)
     max_frames = int(round(args.max_seconds * 20))
     idx = pick_clips(ref, args.num, max_frames, rng)
     caps = [ref.captions[i][int(rng.integers(len(ref.captions[i])))] for i in idx]
-    feats = [ref.features[i][:max_frames].astype(np.float64) for i in idx]
+    feats = [window_features(args.corpus, ref.ids[i], args.max_seconds) for i in idx]
     in_emb = sc.emb(feats)
     print(f"## Real test motions through the projection ({len(idx)} clips, <= {args.max_seconds:g} s)\n")
     print("| | FID (test) | FID (vs input) | R-Prec top-1 | top-3 | tracked ok | resets / motion | joint err [mm] | Phys-Err [mm] |")

@@ -119,10 +119,10 @@ def test_conversion_chain_is_the_identity_on_consistent_features():
         back = features_to_ik_motions([feats], 20.0, body.offsets, 0.0, extend=1, keep_rotations=keep)[0]
         f2, _ = humanml3d.motion_to_features(back)
         d6 = np.abs(f2[:, humanml3d.FEATURE_SLICES["rot6d"]] - feats[:, humanml3d.FEATURE_SLICES["rot6d"]]).max()
-        ric = np.abs(f2[:-1, humanml3d.FEATURE_SLICES["ric"]] - feats[:-1, humanml3d.FEATURE_SLICES["ric"]]).max()
-        # positions: exact but for the frame extrapolated at the end, which enters the clip's floor
-        # and the smoothed heading (millimetres)
-        assert ric < 5e-3
+        # positions and velocities: exact, the last row too (its velocities give the frame after it)
+        for g in ("root_rot_vel", "root_lin_vel", "root_height", "ric", "local_vel", "foot_contact"):
+            sl = humanml3d.FEATURE_SLICES[g]
+            assert np.abs(f2[:, sl] - feats[:, sl]).max() < 1e-6, g
         if keep:
             assert d6 < 1e-5
         else:

@@ -42,6 +42,7 @@ from .diffusion.text_encoder import check_texts
 from .imitation.projector import PhysicsProjector, ProjectorConfig
 from .metrics.physics import PhysicsMetrics, PhysicsMetricsConfig, physics_metrics
 from .motion import humanml3d
+from .motion import rotations as rot
 from .motion.ik import IKConfig, ik_from_joints
 from .motion.motion import Motion
 
@@ -190,9 +191,10 @@ def features_to_ik_motions(features: Sequence[np.ndarray], fps: float, offsets: 
         offsets: (24, 3) rest offsets of the skeleton to solve for [m] (the simulated body's).
         sole_offset: height added to the recovered joints so the feet meet z = 0 [m].
         ik: IK settings (default: analytic).
-        extend: frames appended at the end by extrapolating the joints at constant velocity
-            (1 to cover the L + 1 frames the features of an L-frame motion need; the appended
-            frames repeat the last frame's rotations).
+        extend: frames appended at the end (1 to cover the L + 1 frames that L feature rows
+            describe): the first moves every joint by the last row's own joint velocities (the
+            frame those velocities lead to), further ones continue at that velocity; they
+            repeat the last frame's rotations.
         keep_rotations: the IK keeps the features' own 6D rotations where the joint positions
             leave the rotations free (twist about each bone, head, wrists, toes:
             ``ik_from_joints(prior_quat=...)``); False: :func:`ik_from_joints`' heuristics choose them.
@@ -209,7 +211,7 @@ def features_to_ik_motions(features: Sequence[np.ndarray], fps: float, offsets: 
         j = humanml3d.features_to_joints(f, sole_offset)
         r = humanml3d.feature_rotations(f) if keep_rotations else None
         if extend > 0:
-            v = j[-1] - j[-2] if len(j) >= 2 else np.zeros_like(j[-1])
+            v = _last_row_joint_step(f)
             j = np.concatenate([j, j[-1] + v * np.arange(1, extend + 1)[:, None, None]], 0)
             if r is not None:
                 r = np.concatenate([r, np.repeat(r[-1:], extend, 0)], 0)
@@ -223,6 +225,16 @@ def features_to_ik_motions(features: Sequence[np.ndarray], fps: float, offsets: 
         for k, i in enumerate(idx):
             res[i] = Motion(fps, root[k], q[k], offsets)
     return [res[i] for i in range(len(joints_all))]
+
+
+def _last_row_joint_step(features: np.ndarray) -> np.ndarray:
+    """World (Z up) displacement (22, 3) [m] of every joint from the last frame of raw features
+    (L, 263) to the frame after it: the last row's joint velocities (heading frame of that row)
+    turned into the world, as :func:`~warp_physdiff.motion.humanml3d.joints_to_features` made them."""
+    r_rot, _ = humanml3d.recover_root_rot_pos(features)
+    vel = features[-1, humanml3d.FEATURE_SLICES["local_vel"]].reshape(humanml3d.NUM_JOINTS, 3)
+    v = rot.quat_rotate(np.broadcast_to(rot.quat_conj(r_rot[-1]), (humanml3d.NUM_JOINTS, 4)), vel)  # Y up
+    return np.stack([v[:, 2], v[:, 0], v[:, 1]], -1)
 
 
 def motions_to_features(motions: Sequence[Motion], num_rows: Sequence[int]) -> list[np.ndarray]:
