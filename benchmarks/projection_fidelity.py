@@ -115,12 +115,15 @@ def real_section(args, sc: Scorer, proj: PhysicsProjector, ref: FeatureSet, std:
     feats = [window_features(args.corpus, ref.ids[i], args.max_seconds) for i in idx]
     in_emb = sc.emb(feats)
     print(f"## Real test motions through the projection ({len(idx)} clips, <= {args.max_seconds:g} s)\n")
-    print("| | FID (test) | FID (vs input) | R-Prec top-1 | top-3 | tracked ok | resets / motion | joint err [mm] | Phys-Err [mm] |")
-    print("|---|---:|---:|---:|---:|---:|---:|---:|---:|")
+    print("| | FID (test) | FID (vs input) | R-Prec top-1 | top-3 | tracked ok | tracked ok: root speed < 1 / >= 1 m/s | "
+          "resets / motion | joint err [mm] | Phys-Err [mm] |")
+    print("|---|---:|---:|---:|---:|---:|---:|---:|---:|---:|")
     body = proj.body
     kin_in = features_to_ik_motions(feats, 20.0, body.offsets, args.sole_offset)
+    fast = np.array([np.median(np.linalg.norm(np.diff(m.root_pos[:, :2], axis=0), axis=1)) * m.fps >= 1.0 for m in kin_in])
     q = sc.text(feats, caps)
-    print(f"| real (input) | {fmt(q['FID'])} | 0.00 | {fmt(q['R-Prec top-1'], 3)} | {fmt(q['R-Prec top-3'], 3)} | - | - | - | "
+    print(f"| real (input) | {fmt(q['FID'])} | 0.00 | {fmt(q['R-Prec top-1'], 3)} | {fmt(q['R-Prec top-3'], 3)} | - | "
+          f"({(~fast).sum()} / {fast.sum()} motions) | - | - | "
           f"{fmt(physics_metrics(kin_in, body=body).mean()['Phys-Err'], 1)} |")
     outs = {}
     for name, keep, residual in (("IK -> FK, heuristic twist", False, None), ("IK -> FK, kept twist", True, None),
@@ -133,12 +136,16 @@ def real_section(args, sc: Scorer, proj: PhysicsProjector, ref: FeatureSet, std:
         q = sc.text(out, caps)
         pm = physics_metrics(motions, body=body).mean()
         ok = resets = err = None
+        by_speed = "-"
         if res is not None:
             ok = float(res.success.mean())
+            by_speed = (f"{res.success[~fast].mean() if (~fast).any() else float('nan'):.2f} / "
+                        f"{res.success[fast].mean() if fast.any() else float('nan'):.2f}")
             resets = float(np.mean([len(f) for f in res.failed_frames]))
             err = 1000.0 * float(res.joint_error.mean())
         print(f"| {name} | {fmt(q['FID'])} | {fmt(quality.fid(in_emb, sc.emb(out)))} | {fmt(q['R-Prec top-1'], 3)} | "
-              f"{fmt(q['R-Prec top-3'], 3)} | {fmt(ok)} | {fmt(resets)} | {fmt(err, 1)} | {fmt(pm['Phys-Err'], 1)} |", flush=True)
+              f"{fmt(q['R-Prec top-3'], 3)} | {fmt(ok)} | {by_speed} | {fmt(resets)} | {fmt(err, 1)} | {fmt(pm['Phys-Err'], 1)} |",
+              flush=True)
         if args.verbose:
             print(f"  ({name}: {secs:.1f} s)")
     print()
@@ -198,18 +205,26 @@ def generated_section(args, sc: Scorer, proj: PhysicsProjector, ref: FeatureSet,
             return motions, new, ok, failed
 
         sampler.project_features = recording
+        fast = None
         for sched in ("none", "post1", "end4"):
             log.clear()
             r = sampler.sample(texts=caps, seconds=[f / 20 for f in frames], seed=args.seed, schedule=sched)
+            if sched == "none":
+                # median horizontal root speed of each kinematic sample [m/s]: runs and jogs vs the rest
+                speed = np.array([np.median(np.linalg.norm(np.diff(m.root_pos[:, :2], axis=0), axis=1)) * m.fps
+                                  for m in r.motions])
+                fast = speed >= 1.0
             q = sc.text(r.features, caps)
             pm = r.metrics
             ok = r.final_success if r.final_success is not None else np.ones(len(caps), bool)
-            split = ""
+            split = by_speed = ""
             if r.final_success is not None:
                 split = (f"{pm.phys_err[ok].mean():.1f} ({ok.sum()}) / " if ok.any() else "- / ") + \
                         (f"{pm.phys_err[~ok].mean():.1f} ({(~ok).sum()})" if (~ok).any() else "-")
+                by_speed = (f"{ok[~fast].mean() if (~fast).any() else float('nan'):.2f} ({(~fast).sum()}) / "
+                            f"{ok[fast].mean() if fast.any() else float('nan'):.2f} ({fast.sum()})")
             summary.append((mode, sched, q["FID"], q["R-Prec top-3"], pm.mean()["Phys-Err"],
-                            None if r.final_success is None else float(ok.mean()), split))
+                            None if r.final_success is None else float(ok.mean()), split, by_speed))
             if sched == "end4":
                 print(f"### End 4 Space 1, {mode}: the four projections\n")
                 print("| projection (step) | tracked ok | FID of its input | FID of its output | FID input + output's rot6d | "
@@ -230,10 +245,11 @@ def generated_section(args, sc: Scorer, proj: PhysicsProjector, ref: FeatureSet,
                 fin, new, _ = log[-1]
                 group_table(f"Feature groups, generated, End 4 {mode}: the final projection", sc, fin, new, std)
     print("### Generated motions: summary\n")
-    print("| IK | schedule | FID | R-Prec top-3 | Phys-Err [mm] | tracked ok | Phys-Err ok / failed (count) |")
-    print("|---|---|---:|---:|---:|---:|---|")
-    for mode, sched, f, r3, pe, ok, split in summary:
-        print(f"| {mode} | {sched} | {fmt(f)} | {fmt(r3, 3)} | {fmt(pe, 1)} | {fmt(ok)} | {split or '-'} |")
+    print("| IK | schedule | FID | R-Prec top-3 | Phys-Err [mm] | tracked ok | Phys-Err ok / failed (count) | "
+          "tracked ok: root speed < 1 / >= 1 m/s (count) |")
+    print("|---|---|---:|---:|---:|---:|---|---|")
+    for mode, sched, f, r3, pe, ok, split, by_speed in summary:
+        print(f"| {mode} | {sched} | {fmt(f)} | {fmt(r3, 3)} | {fmt(pe, 1)} | {fmt(ok)} | {split or '-'} | {by_speed or '-'} |")
     print()
 
 
