@@ -49,6 +49,7 @@ from warp_physdiff.metrics.evaluation import ProtocolConfig, text_to_motion_scor
 from warp_physdiff.metrics.evaluator import Evaluator
 from warp_physdiff.metrics.physics import physics_metrics
 from warp_physdiff.motion.humanml3d import FEATURE_SLICES, motion_to_features
+from warp_physdiff.motion import rotations as rot
 from warp_physdiff.motion.motion import Motion
 from warp_physdiff.physdiff import (DEFAULT_SOLE_OFFSET, PhysDiffConfig, PhysDiffSampler, features_to_ik_motions,
                                     motions_to_features)
@@ -93,6 +94,14 @@ def project(proj: PhysicsProjector, feats, keep: bool, residual: bool, sole: flo
                          dataclasses.replace(proj.config, residual=residual))
     res = p.project_with_info(kin)
     return motions_to_features(res.motions, rows), [m.slice(0, n) for m, n in zip(res.motions, rows)], res
+
+
+def ankle_angle(feats) -> float:
+    """Mean rotation angle [deg] of the two ankles' local rotations (the features' 6D slice)."""
+    sl = FEATURE_SLICES["rot6d"]
+    x = np.concatenate([np.asarray(f)[:, sl] for f in feats]).reshape(-1, 21, 6)[:, [6, 7]]  # L/R_Ankle = joints 7, 8
+    R = rot.sixd_to_matrix(x)
+    return float(np.degrees(np.arccos(np.clip((np.trace(R, axis1=-2, axis2=-1) - 1) / 2, -1, 1))).mean())
 
 
 def fmt(x, d=2):
@@ -190,6 +199,7 @@ def generated_section(args, sc: Scorer, proj: PhysicsProjector, ref: FeatureSet,
     gen = MotionGenerator.from_checkpoint(args.weights or None, device="cpu")
     sl6 = FEATURE_SLICES["rot6d"]
     print(f"## Generated motions ({len(idx)} test captions, <= {args.gen_seconds:g} s, 50 steps, seed {args.seed})\n")
+    print(f"mean ankle angle of the test split's features: {ankle_angle(ref.features):.1f} deg\n")
     summary = []
     for keep in (False, True):
         mode = "kept twist" if keep else "heuristic twist"
@@ -228,8 +238,8 @@ def generated_section(args, sc: Scorer, proj: PhysicsProjector, ref: FeatureSet,
             if sched == "end4":
                 print(f"### End 4 Space 1, {mode}: the four projections\n")
                 print("| projection (step) | tracked ok | FID of its input | FID of its output | FID input + output's rot6d | "
-                      "rot6d RMS change [std] | root height bias [std] |")
-                print("|---|---:|---:|---:|---:|---:|---:|")
+                      "rot6d RMS change [std] | root height bias [std] | mean ankle angle in / out [deg] |")
+                print("|---|---:|---:|---:|---:|---:|---:|---:|")
                 for k, (fin, new, okk) in enumerate(log):
                     hyb = []
                     for a, b in zip(fin, new):
@@ -240,7 +250,8 @@ def generated_section(args, sc: Scorer, proj: PhysicsProjector, ref: FeatureSet,
                     dh = np.concatenate([(b - a)[:, 3] for a, b in zip(fin, new)]) / std[3]
                     print(f"| {k + 1} ({46 + k}) | {okk.mean():.2f} | {quality.fid(sc.ref_emb, sc.emb(fin)):.2f} | "
                           f"{quality.fid(sc.ref_emb, sc.emb(new)):.2f} | {quality.fid(sc.ref_emb, sc.emb(hyb)):.2f} | "
-                          f"{np.sqrt((d6 ** 2).mean()):.3f} | {dh.mean():+.3f} |")
+                          f"{np.sqrt((d6 ** 2).mean()):.3f} | {dh.mean():+.3f} | "
+                          f"{ankle_angle(fin):.1f} / {ankle_angle(new):.1f} |")
                 print()
                 fin, new, _ = log[-1]
                 group_table(f"Feature groups, generated, End 4 {mode}: the final projection", sc, fin, new, std)
