@@ -160,3 +160,21 @@ def test_sampler_projection_keeps_the_x0_rotations_by_default():
         assert ok.all() and new[0].shape == feats.shape
         out[keep] = np.abs(new[0][:, sl] - feats[:, sl]).max()
     assert out[True] < 1e-4 < 0.05 < out[False]
+
+
+def test_projector_residual_flag_reaches_the_rollout(monkeypatch):
+    import warp_physdiff.imitation.projector as projector_mod
+    from warp_physdiff.imitation.projector import PhysicsProjector, ProjectorConfig
+
+    seen = []
+    real = projector_mod.track_clips
+
+    def spy(*a, **kw):
+        seen.append(kw.get("residual"))
+        return real(*a, **kw)
+
+    monkeypatch.setattr(projector_mod, "track_clips", spy)
+    m = _twisted_motion(T=6, fps=30.0)
+    for residual in (True, False):
+        PhysicsProjector(None, config=ProjectorConfig(residual=residual)).project([m])
+    assert seen == [True, False]
