@@ -28,7 +28,7 @@ Phys-Err of the final motions split by projection outcome.
 
     python benchmarks/projection_fidelity.py --corpus CORPUS --num 64 --max-seconds 4 --generated
 
-Measured on 2 CPU cores in about 2 minutes (docs/physdiff.md has the tables).
+About a minute on 2 CPU cores (docs/physdiff.md has the tables).
 """
 
 from __future__ import annotations
@@ -85,10 +85,11 @@ class Scorer:
 
 
 def project(proj: PhysicsProjector, feats, keep: bool, residual: bool, sole: float):
-    """Real features -> IK motions -> (simulated) -> features; returns features, motions, info."""
+    """Real features -> IK motions -> (simulated unless ``residual`` is None) -> features; returns
+    the features, the motions (20 fps) and the projection's result (None without simulation)."""
     rows = [len(f) for f in feats]
     kin = features_to_ik_motions(feats, 20.0, proj.body.offsets, sole, extend=1, keep_rotations=keep)
-    if proj is None or residual is None:
+    if residual is None:
         return motions_to_features(kin, rows), [m.slice(0, n) for m, n in zip(kin, rows)], None
     p = PhysicsProjector(proj.policy, proj.env_config, proj.body, proj.device,
                          dataclasses.replace(proj.config, residual=residual))
