@@ -132,6 +132,9 @@ def real_section(args, sc: Scorer, proj: PhysicsProjector, ref: FeatureSet, std:
     kin_in = features_to_ik_motions(feats, 20.0, body.offsets, args.sole_offset)
     fast = np.array([np.median(np.linalg.norm(np.diff(m.root_pos[:, :2], axis=0), axis=1)) * m.fps >= 1.0 for m in kin_in])
     q = sc.text(feats, caps)
+    sk_in = physics_metrics(kin_in, body=body).skate
+    skate_note = (f"real inputs: Skate {sk_in[~fast].mean():.1f} mm (root speed < 1 m/s) / "
+                  f"{sk_in[fast].mean() if fast.any() else float('nan'):.1f} mm (>= 1 m/s)")
     print(f"| real (input) | {fmt(q['FID'])} | 0.00 | {fmt(q['R-Prec top-1'], 3)} | {fmt(q['R-Prec top-3'], 3)} | - | "
           f"({(~fast).sum()} / {fast.sum()} motions) | - | - | "
           f"{fmt(physics_metrics(kin_in, body=body).mean()['Phys-Err'], 1)} |")
@@ -158,7 +161,7 @@ def real_section(args, sc: Scorer, proj: PhysicsProjector, ref: FeatureSet, std:
               flush=True)
         if args.verbose:
             print(f"  ({name}: {secs:.1f} s)")
-    print()
+    print(f"\n{skate_note}\n")
     for name in ("IK -> FK, heuristic twist", "sim, heuristic twist", "sim, kept twist"):
         group_table(f"Feature groups, real motions, {name}", sc, feats, outs[name], std)
     return idx
@@ -225,6 +228,10 @@ def generated_section(args, sc: Scorer, proj: PhysicsProjector, ref: FeatureSet,
                 speed = np.array([np.median(np.linalg.norm(np.diff(m.root_pos[:, :2], axis=0), axis=1)) * m.fps
                                   for m in r.motions])
                 fast = speed >= 1.0
+                if not keep:
+                    sk = r.metrics.skate
+                    print(f"kinematic samples: Skate {sk[~fast].mean():.1f} mm (root speed < 1 m/s, {(~fast).sum()}) / "
+                          f"{sk[fast].mean() if fast.any() else float('nan'):.1f} mm (>= 1 m/s, {fast.sum()})\n")
             q = sc.text(r.features, caps)
             pm = r.metrics
             ok = r.final_success if r.final_success is not None else np.ones(len(caps), bool)
