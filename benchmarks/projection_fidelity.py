@@ -105,6 +105,34 @@ def ankle_angle(feats) -> float:
     return float(np.degrees(np.arccos(np.clip((np.trace(R, axis1=-2, axis2=-1) - 1) / 2, -1, 1))).mean())
 
 
+def failure_table(proj: PhysicsProjector, feats, sole: float) -> None:
+    """How the humanoid stood one policy step before each failure of one projection of ``feats``:
+    fallen (pelvis below 70% of the reference's height) or upright but left behind."""
+    from warp_physdiff.imitation.tracking import SIM_FPS, track_clips
+    from warp_physdiff.motion.ops import resample
+
+    kin = [resample(m, SIM_FPS) for m in features_to_ik_motions(feats, 20.0, proj.body.offsets, sole, extend=1)]
+    roll = track_clips(kin, proj.policy, proj.env_config, proj.body, proj.device)
+    fallen = behind = 0
+    dist = []
+    for ref, sim, frames in zip(kin, roll.simulated, roll.failed_frames):
+        for t in frames:
+            a, b = sim.root_pos[t - 1], ref.root_pos[t - 1]
+            dist.append(float(np.linalg.norm(a[:2] - b[:2])))
+            if a[2] < 0.7 * b[2]:
+                fallen += 1
+            else:
+                behind += 1
+    n = fallen + behind
+    print("### Generated motions, kinematic samples projected once (kept twist): the failures\n")
+    if n == 0:
+        print("no failure\n")
+        return
+    print(f"{n} failures in {sum(len(f) > 0 for f in roll.failed_frames)} of {len(kin)} motions; one step before "
+          f"each: fallen (pelvis below 70% of the reference's height) {fallen}, upright {behind}; horizontal pelvis "
+          f"distance to the reference median {1000 * np.median(dist):.0f} mm, max {1000 * max(dist):.0f} mm\n")
+
+
 def fmt(x, d=2):
     return "-" if x is None or not np.isfinite(x) else f"{x:.{d}f}"
 
@@ -224,6 +252,7 @@ def generated_section(args, sc: Scorer, proj: PhysicsProjector, ref: FeatureSet,
             log.clear()
             r = sampler.sample(texts=caps, seconds=[f / 20 for f in frames], seed=args.seed, schedule=sched)
             if sched == "none":
+                kinematic = r.features
                 # median horizontal root speed of each kinematic sample [m/s]: runs and jogs vs the rest
                 speed = np.array([np.median(np.linalg.norm(np.diff(m.root_pos[:, :2], axis=0), axis=1)) * m.fps
                                   for m in r.motions])
@@ -263,6 +292,7 @@ def generated_section(args, sc: Scorer, proj: PhysicsProjector, ref: FeatureSet,
                 print()
                 fin, new, _ = log[-1]
                 group_table(f"Feature groups, generated, End 4 {mode}: the final projection", sc, fin, new, std)
+    failure_table(proj, kinematic, args.sole_offset)
     print("### Generated motions: summary\n")
     print("| IK | schedule | FID | R-Prec top-3 | Phys-Err [mm] | tracked ok | Phys-Err ok / failed (count) | "
           "tracked ok: root speed < 1 / >= 1 m/s (count) |")
