@@ -17,6 +17,8 @@ the test clips' captions (one drawn per clip) or content labels, lengths the cli
 
     python benchmarks/physdiff_experiments.py --corpus CORPUS --weights W.pt --experiment text --quick
     python benchmarks/physdiff_experiments.py --corpus CORPUS --experiment all --device cuda --num 1024
+    # where the text extra is missing (an offline GPU machine): the captions' stored embeddings
+    python benchmarks/physdiff_experiments.py --corpus CORPUS --experiment all --device cuda --stored-text-embeddings
 
 ``--quick``: 32 conditions, motions of at most 2 s, steps 0,1,2,4,8 -- a small CPU run.
 """
@@ -38,6 +40,7 @@ from warp_physdiff.metrics.evaluation import ProtocolConfig, action_to_motion_sc
 from warp_physdiff.metrics.evaluator import Evaluator
 from warp_physdiff.metrics.physics import physics_metrics
 from warp_physdiff.diffusion.pipeline import MotionGenerator
+from warp_physdiff.diffusion.text_encoder import StoredTextEmbeddings
 from warp_physdiff.physdiff import PhysDiffConfig, PhysDiffSampler, features_to_ik_motions
 
 
@@ -107,15 +110,21 @@ def main() -> None:
     p.add_argument("--plot", default="", help="PNG of the steps experiment")
     p.add_argument("--json", default="", help="write the rows as JSON too")
     p.add_argument("--quick", action="store_true", help="32 conditions, <= 2 s, steps 0,1,2,4,8 (CPU)")
+    p.add_argument("--stored-text-embeddings", action="store_true",
+                   help="take caption embeddings from CORPUS/text_emb.npy (embed-captions) instead of the text "
+                        "encoder: for a machine without the text extra")
     args = p.parse_args()
     if args.quick:
         args.num, args.max_seconds, args.steps_list, args.batch = 32, 2.0, "0,1,2,4,8", 32
     torch.manual_seed(args.seed)
-    gen = MotionGenerator.from_checkpoint(args.weights or None, device=args.device)
+    stored = StoredTextEmbeddings.from_corpus(args.corpus) if args.stored_text_embeddings else None
+    gen = MotionGenerator.from_checkpoint(args.weights or None, device=args.device, text_encoder=stored)
     proj = PhysicsProjector(args.policy or SHIPPED_POLICY,
                             device="cuda:0" if args.device == "cuda" else args.device, config=ProjectorConfig(batch_size=1024))
     sampler = PhysDiffSampler(gen, proj, PhysDiffConfig(progress=False))
     ev = Evaluator.load(args.evaluator or None)
+    if stored is not None:
+        ev.text_embed = stored.encode
     ref = load_corpus_features(args.corpus, "test")
     proto = ProtocolConfig(repeats=1, batch_size=32 if args.num >= 32 else max(2, args.num))
     rng = np.random.default_rng(args.seed)

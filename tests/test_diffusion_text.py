@@ -63,3 +63,58 @@ def test_embed_captions_command(tmp_path, encoder, monkeypatch):
     (root / "text_emb.npy").unlink()
     assert main(["embed-captions", "--corpus", str(root)]) == 0
     np.testing.assert_allclose(np.load(root / "text_emb.npy"), emb, atol=1e-6)
+
+
+class _FakeEncoder:
+    """Deterministic unit vectors per text (no model): for the stored-embedding lookups."""
+
+    name = "fake-encoder"
+
+    def encode(self, texts):
+        texts = check_texts(texts)
+        out = np.stack([np.random.default_rng(abs(hash(t)) % 2**32).normal(size=8) for t in texts])
+        return (out / np.linalg.norm(out, axis=1, keepdims=True)).astype(np.float32)
+
+
+def test_stored_text_embeddings_replace_the_encoder(tmp_path):
+    from warp_physdiff.diffusion.text_encoder import StoredTextEmbeddings
+    from warp_physdiff.metrics.evaluator import Evaluator, EvaluatorConfig
+
+    enc = _FakeEncoder()
+    root = write_corpus(tmp_path / "c", with_text=False)
+    embed_captions(root, enc)
+    stored = StoredTextEmbeddings.from_corpus(root)
+    caps = json.loads((root / "text_emb.json").read_text())["captions"]
+    assert len(stored) == len(caps) and stored.name == "fake-encoder" and stored.dim == 8
+    # the same rows the encoder gives, whitespace-collapsed like check_texts
+    q = [caps[2], "  " + caps[0].replace(" ", "   ") + " ", caps[2]]
+    np.testing.assert_array_equal(stored.encode(q), enc.encode(q))
+    assert caps[1] in stored and "never stored" not in stored
+    with pytest.raises(ValueError, match="no stored embedding"):
+        stored.encode([caps[0], "a text nobody embedded"])
+    with pytest.raises(ValueError, match="empty or whitespace"):
+        stored.encode(["  "])
+    with pytest.raises(ValueError, match=r"embeddings: expected shape \(2, dim\)"):
+        StoredTextEmbeddings(["a", "b"], np.zeros((3, 8)))
+    with pytest.raises(FileNotFoundError, match="embed-captions"):
+        StoredTextEmbeddings.from_corpus(tmp_path)
+    # an evaluator takes them in place of its sentence encoder
+    cfg = EvaluatorConfig()
+    ev = Evaluator(cfg, np.zeros(cfg.feature_dim), np.ones(cfg.feature_dim), [])
+    ev.text_embed = lambda texts: np.pad(stored.encode(texts), ((0, 0), (0, 384 - stored.dim)))
+    e = ev.embed_texts([caps[0], caps[1]])
+    assert e.shape == (2, cfg.embed_dim) and np.isfinite(e).all()
+    np.testing.assert_allclose(ev.embed_texts([caps[1], caps[0]])[::-1], e, atol=1e-6)
+
+
+def test_stored_embeddings_equal_the_encoder(tmp_path, encoder):
+    from warp_physdiff.diffusion.text_encoder import StoredTextEmbeddings
+    from warp_physdiff.metrics.text_embedding import sentence_embeddings
+
+    root = write_corpus(tmp_path / "c", with_text=False)
+    embed_captions(root, encoder)
+    stored = StoredTextEmbeddings.from_corpus(root)
+    caps = json.loads((root / "text_emb.json").read_text())["captions"]
+    np.testing.assert_allclose(stored.encode(caps), encoder.encode(caps), atol=1e-6)
+    # the evaluator's default sentence embedding is the same frozen encoder
+    np.testing.assert_allclose(sentence_embeddings(caps[:2]), stored.encode(caps[:2]), atol=1e-5)

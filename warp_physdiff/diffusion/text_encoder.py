@@ -17,7 +17,7 @@ from typing import Sequence
 
 import numpy as np
 
-__all__ = ["TextEncoder", "TEXT_MODEL_NAME", "TEXT_DIM", "check_texts"]
+__all__ = ["TextEncoder", "StoredTextEmbeddings", "TEXT_MODEL_NAME", "TEXT_DIM", "check_texts"]
 
 TEXT_MODEL_NAME = "sentence-transformers/all-MiniLM-L6-v2"
 TEXT_DIM = 384
@@ -104,3 +104,56 @@ class TextEncoder:
         emb = self._model.encode(texts, batch_size=self.batch_size, convert_to_numpy=True,
                                  normalize_embeddings=True, show_progress_bar=False)
         return np.asarray(emb, dtype=np.float32)
+
+
+class StoredTextEmbeddings:
+    """Sentence embeddings computed earlier by :class:`TextEncoder`, looked up by text.
+
+    For machines without the text extra (an offline GPU machine): the corpus's ``text_emb.npy`` /
+    ``text_emb.json`` (written by ``warp-physdiff embed-captions``) hold every caption's embedding,
+    so sampling and evaluating on the corpus's captions needs no encoder. Has the encoder's
+    interface (``name``, ``dim``, ``encode``); a text that was not stored raises ``ValueError``.
+
+    Args:
+        texts: N distinct strings (whitespace-collapsed as :func:`check_texts` does).
+        embeddings: (N, dim) float32 unit-norm embeddings, one row per text.
+        name: the encoder that computed them.
+    """
+
+    def __init__(self, texts: Sequence[str], embeddings: np.ndarray, name: str = TEXT_MODEL_NAME) -> None:
+        emb = np.asarray(embeddings, dtype=np.float32)
+        texts = [" ".join(str(t).split()) for t in texts]
+        if emb.ndim != 2 or emb.shape[0] != len(texts):
+            raise ValueError(f"embeddings: expected shape ({len(texts)}, dim) for {len(texts)} texts, got {emb.shape}")
+        self.name = str(name)
+        self.dim = int(emb.shape[1])
+        self._rows = {t: i for i, t in enumerate(texts)}
+        self._emb = emb
+
+    @classmethod
+    def from_corpus(cls, root) -> "StoredTextEmbeddings":
+        """The embeddings stored beside a corpus (``ROOT/text_emb.npy`` and ``ROOT/text_emb.json``)."""
+        import json
+
+        root = Path(root)
+        npy, idx = root / "text_emb.npy", root / "text_emb.json"
+        if not npy.is_file() or not idx.is_file():
+            raise FileNotFoundError(f"root: {npy.name} and {idx.name} not found in {str(root)!r} "
+                                    "(run `warp-physdiff embed-captions --corpus ROOT` where the text extra is installed)")
+        meta = json.loads(idx.read_text())
+        return cls(meta.get("captions", []), np.load(npy), str(meta.get("model", TEXT_MODEL_NAME)))
+
+    def __len__(self) -> int:
+        return len(self._rows)
+
+    def __contains__(self, text: str) -> bool:
+        return " ".join(str(text).split()) in self._rows
+
+    def encode(self, texts: Sequence[str]) -> np.ndarray:
+        """(N, dim) float32 stored embeddings of N texts (see :func:`check_texts`)."""
+        texts = check_texts(texts)
+        missing = [t for t in texts if t not in self._rows]
+        if missing:
+            raise ValueError(f"texts: {len(missing)} text(s) have no stored embedding, e.g. {missing[0]!r}; "
+                             "embed them with TextEncoder where the text extra is installed")
+        return self._emb[[self._rows[t] for t in texts]]

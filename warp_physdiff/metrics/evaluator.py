@@ -245,6 +245,9 @@ class Evaluator:
         self.motion_encoder = MotionEncoder(config, config.embed_dim)
         self.text_encoder = TextEncoder(config)
         self.classifier = ActionClassifier(config, len(self.classes)) if self.classes else None
+        self.text_embed: Callable[[list[str]], np.ndarray] = sentence_embeddings
+        """captions -> (N, 384) frozen sentence embeddings under the text encoder; replace it with
+        stored ones (``StoredTextEmbeddings.from_corpus(root).encode``) where the text extra is missing"""
         self.eval()
 
     def eval(self) -> "Evaluator":
@@ -287,7 +290,7 @@ class Evaluator:
 
     def embed_texts(self, captions: list[str]) -> np.ndarray:
         """Co-embeddings (N, embed_dim) float64 of N captions."""
-        s = torch.from_numpy(sentence_embeddings(list(captions)))
+        s = torch.from_numpy(np.asarray(self.text_embed(list(captions)), dtype=np.float32))
         with torch.no_grad():
             return self.text_encoder(s).double().numpy()
 
