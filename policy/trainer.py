@@ -12,7 +12,9 @@ Any object with
   observation of the new episode; ``info["final_obs"]`` ``[B, obs_dim]`` is the observation each
   env reached *before* any reset (equal to ``obs`` where nothing ended), which PPO uses to
   bootstrap truncated episodes. ``info["log"]`` (optional) maps names to scalar tensors that are
-  averaged over the epoch's steps and logged under ``env/``. Rewards and observations must be
+  averaged over the epoch's steps and logged under ``env/``. The returned tensors may be static
+  buffers that the next ``step`` overwrites in place (a CUDA-graphed env): the trainer copies
+  what it keeps into its rollout storage or clones it, and reads nothing of a step after the next. Rewards and observations must be
   finite: an env handles its own numerical failures (the trainer raises on a non-finite reward).
 * optionally ``state_dict() -> dict`` and ``load_state_dict(dict)``: the env's state (RNG
   streams, counters and, unless ``Args.reset_every_epoch``, its full simulation state), saved
@@ -298,7 +300,9 @@ class Trainer:
             self.ep_len *= 1.0 - ended
             for k, v in info.get("log", {}).items():
                 env_logs[k] = env_logs.get(k, 0.0) + v.detach().to(torch.float32)
-        self.obs = obs
+        # an env may return static tensors that its next step overwrites (ImitationEnv with
+        # cuda_graph_step): everything above copied what it kept; the last observation is cloned
+        self.obs = obs.clone()
         self.next_value = model.critic(model.normalizer(obs))
         if self.world is not None:
             self._merge_observations()

@@ -46,6 +46,7 @@ import warp as wp
 from ..body.spec import BodySpec, default_body
 from ..motion import rotations as rot
 from ..sim import Model, SimConfig, Simulator
+from .graph_step import GraphedStep
 from .library import MotionLibrary, ReferenceFrames
 from .observation import imitation_observation, observation_dim
 from .reward import RewardConfig, imitation_reward
@@ -84,6 +85,8 @@ class ImitationEnvConfig:
     """reward weights and scales"""
     sim: SimConfig = field(default_factory=SimConfig)
     """simulator options (substeps, contact, CUDA graph)"""
+    cuda_graph_step: bool = False
+    """on CUDA, replay all of step() as one CUDA graph (static outputs, see graph_step.py); ignored on CPU"""
 
     @staticmethod
     def from_dict(d: dict) -> "ImitationEnvConfig":
@@ -103,6 +106,8 @@ class ImitationEnvConfig:
     def __post_init__(self) -> None:
         if self.episode_frames < 1:
             raise ValueError(f"ImitationEnvConfig.episode_frames: expected >= 1, got {self.episode_frames}")
+        if not isinstance(self.cuda_graph_step, bool):
+            raise ValueError(f"ImitationEnvConfig.cuda_graph_step: expected a bool, got {self.cuda_graph_step!r}")
         if self.num_future_frames < 1:
             raise ValueError(f"ImitationEnvConfig.num_future_frames: expected >= 1, got {self.num_future_frames}")
         for name in ("action_scale", "termination_distance"):
@@ -161,6 +166,8 @@ class ImitationEnv:
         self._point_radius = wp.to_torch(self.model.point_radius)[pidx].clone()
         wl = [config.wrench_force_limit] * 3 + [config.wrench_torque_limit] * 3
         self._wrench_limit = torch.tensor(wl, device=dev, dtype=torch.float32)
+        # the graphed step (CUDA only; on CPU the option is ignored and step() runs eagerly)
+        self._graphed = GraphedStep(self) if config.cuda_graph_step and dev.type == "cuda" else None
 
     # ------------------------------------------------------------------------------ helpers
     @property
@@ -248,11 +255,15 @@ class ImitationEnv:
         """One 30 Hz step of every env without resetting those that end.
 
         Returns ``(obs, reward, terminated, truncated, info)`` as :meth:`step`, with ``obs`` the
-        observation each env reached (0 where non-finite) and no ``final_obs``.
+        observation each env reached (0 where non-finite) and no ``final_obs``. Always eager
+        (``cuda_graph_step`` applies to :meth:`step` alone).
         """
+        return self._step_no_reset(action, sim_graph=True)
+
+    def _step_no_reset(self, action: torch.Tensor, sim_graph: bool):
         w = self.apply_action(action)
         s_in, s_out = self._states
-        self.sim.step(s_in, s_out, self._control)
+        self.sim.step(s_in, s_out, self._control, graph=sim_graph)
         self._states = [s_out, s_in]
         self.frame = self.frame + 1
         self.episode_step = self.episode_step + 1
@@ -294,8 +305,20 @@ class ImitationEnv:
         ``info``: ``final_obs`` ``[B, obs_dim]`` (before resets; 0 where non-finite),
         ``nonfinite`` ``[B]`` bool, ``joint_error`` ``[B]`` mean joint position error [m],
         ``clip``/``frame`` ``[B]`` the reference reached, and ``log`` (scalar means).
+
+        The step makes no host synchronisation (no ``.item()``, no data-dependent shapes).
+        With ``config.cuda_graph_step`` on a CUDA device it is one CUDA graph replay
+        (:mod:`warp_physdiff.imitation.graph_step`): the returned tensors are then the same
+        static tensors every call, overwritten by the next ``step``; clone what you keep.
         """
-        obs, reward, terminated, truncated, info = self.step_no_reset(action)
+        if self._graphed is not None:
+            return self._graphed.step(action)
+        return self._step(action, sim_graph=True)
+
+    def _step(self, action: torch.Tensor, sim_graph: bool):
+        """:meth:`step`, eager; ``sim_graph`` False launches the simulator's kernels one by one
+        (no nested CUDA graph), as inside the graphed step's capture."""
+        obs, reward, terminated, truncated, info = self._step_no_reset(action, sim_graph)
         info["final_obs"] = obs
         done = terminated | truncated
         self._reset_mask(done)

@@ -190,10 +190,16 @@ class Simulator:
         self._kinematics(state)
 
     # -- stepping -----------------------------------------------------------------------------
-    def step(self, state_in: State, state_out: State, control: Control) -> None:
+    def step(self, state_in: State, state_out: State, control: Control, *, graph: bool = True) -> None:
         """Advance every env by one 30 Hz control step (``2 substeps`` integration steps) from
         ``state_in`` to ``state_out`` under ``control`` (held over the step). ``state_in`` is
         not modified except for its body pose fields, which are recomputed from its ``q, qd``.
+
+        ``graph``: with ``SimConfig.cuda_graph`` on a CUDA device, replay the step's own CUDA
+        graph (captured on first use per (state_in, state_out, control)); ``False`` launches the
+        same kernels one by one on Warp's current stream, as needed inside an enclosing capture
+        (e.g. :class:`warp_physdiff.imitation.ImitationEnv`'s graphed step), where a nested
+        capture or graph launch is not allowed.
 
         Differentiable path (``Simulator(model, requires_grad=True)``): the step may be recorded
         on a ``wp.Tape``; every integration step gets its own new state and work arrays
@@ -206,10 +212,12 @@ class Simulator:
         self._check_control(control)
         if state_in is state_out:
             raise ValueError("state_out: expected a different State than state_in (double buffering)")
+        if not isinstance(graph, bool):
+            raise ValueError(f"graph: expected a bool, got {graph!r}")
         if self.requires_grad:
             self._substep_loop_grad(state_in, state_out, control)
             return
-        if self.config.cuda_graph and wp.get_device(self.device).is_cuda:
+        if graph and self.config.cuda_graph and wp.get_device(self.device).is_cuda:
             key = (id(state_in), id(state_out), id(control))
             entry = self._graphs.get(key)
             if entry is None:

@@ -1,0 +1,130 @@
+"""Check the one-CUDA-graph ImitationEnv step against the eager step, and time both.
+
+Usage (the package importable, e.g. from PYTHONPATH; needs only torch, numpy, scipy, tqdm,
+tensorboard and warp)::
+
+    python3 -P benchmarks/env_graph_check.py                      # cuda:0, 1024 and 8192 envs
+    python3 -P benchmarks/env_graph_check.py --num-envs 1024 --steps 50
+
+Two envs on the same synthetic references (:func:`env_throughput.synthetic_motions`) start from
+the same reset, one with ``ImitationEnvConfig.cuda_graph_step`` and one without, and take the
+same random actions for ``--compare-steps`` steps (6-step episodes and a 0.1 m termination
+bound, so envs truncate, terminate and are reset inside the step; both are ``reset()`` eagerly
+halfway). It prints the largest differences of observations, rewards, final observations, joint
+errors, the logged means and the simulated ``q``, whether the flags and counters are equal, then
+the throughput of both steps (``env_throughput.measure``) at each ``--num-envs``. Exit code 1 when
+any difference exceeds ``--tolerance`` (default 1e-5) or a flag differs; 2 without CUDA.
+``--device cpu`` runs the comparison where the option is ignored (a dry run of this script).
+"""
+
+from __future__ import annotations
+
+import argparse
+import dataclasses
+import json
+import sys
+from pathlib import Path
+
+import torch
+import warp as wp
+
+sys.path.insert(0, str(Path(__file__).resolve().parent))  # env_throughput, also under python -P
+
+from env_throughput import measure, row, synthetic_motions  # noqa: E402
+
+from warp_physdiff.imitation.env import ACT_DIM, ImitationEnv, ImitationEnvConfig  # noqa: E402
+from warp_physdiff.imitation.library import MotionLibrary  # noqa: E402
+from warp_physdiff.imitation.training import torch_device  # noqa: E402
+
+
+def _max_diff(a: torch.Tensor, b: torch.Tensor) -> float:
+    return float((a.to(torch.float64) - b.to(torch.float64)).abs().max())
+
+
+def compare_graphed_eager(device: str, num_envs: int = 64, steps: int = 20, seed: int = 0,
+                          action_std: float = 0.5) -> dict:
+    """Run an eager and a graphed env side by side from the same reset for ``steps`` steps.
+
+    Returns the largest absolute differences (``obs``, ``reward``, ``final_obs``,
+    ``joint_error``, ``log``, ``q`` at the end), ``flags_and_counters_equal`` (terminated,
+    truncated, nonfinite, clip, frame at every step; the env counters at the end),
+    ``num_graphs`` (graphs the graphed env captured), ``static_outputs`` (its observations
+    came in one tensor every step), ``ended`` and ``terminated`` (env-steps that ended / failed).
+    """
+    tdev = torch_device(device)
+    lib = MotionLibrary(synthetic_motions(), device=tdev)
+    cfg = ImitationEnvConfig(seed=7, episode_frames=6, termination_distance=0.1)
+    eager = ImitationEnv(lib, num_envs, cfg, device=device)
+    graphed = ImitationEnv(lib, num_envs, dataclasses.replace(cfg, cuda_graph_step=True), device=device)
+    gen = torch.Generator(device=tdev).manual_seed(seed)
+    diff = {k: 0.0 for k in ("obs", "reward", "final_obs", "joint_error", "log", "q")}
+    equal, ended, terminated, ptrs = True, 0, 0, set()
+    first = [eager.reset(), graphed.reset()]
+    diff["obs"] = _max_diff(*first)
+    for t in range(steps):
+        if t == steps // 2:
+            diff["obs"] = max(diff["obs"], _max_diff(eager.reset(), graphed.reset()))
+        action = action_std * torch.randn(num_envs, ACT_DIM, generator=gen, device=tdev)
+        oe, re, te, ue, ie = eager.step(action)
+        og, rg, tg, ug, ig = graphed.step(action)
+        ptrs.add(og.data_ptr())
+        diff["obs"] = max(diff["obs"], _max_diff(oe, og))
+        diff["reward"] = max(diff["reward"], _max_diff(re, rg))
+        diff["final_obs"] = max(diff["final_obs"], _max_diff(ie["final_obs"], ig["final_obs"]))
+        diff["joint_error"] = max(diff["joint_error"], _max_diff(ie["joint_error"], ig["joint_error"]))
+        diff["log"] = max([diff["log"]] + [_max_diff(v, ig["log"][k]) for k, v in ie["log"].items()])
+        for k in ("nonfinite", "clip", "frame"):
+            equal &= bool(torch.equal(ie[k], ig[k]))
+        equal &= bool(torch.equal(te, tg)) and bool(torch.equal(ue, ug))
+        ended += int((te | ue).sum())
+        terminated += int(te.sum())
+    for k in ("clip", "frame", "episode_step", "episode_count"):
+        equal &= bool(torch.equal(getattr(eager, k), getattr(graphed, k)))
+    diff["q"] = _max_diff(eager.state.torch().q, graphed.state.torch().q)
+    g = graphed._graphed
+    diff.update(flags_and_counters_equal=equal, num_graphs=g.num_graphs if g is not None else 0,
+                static_outputs=len(ptrs) == 1, ended=ended, terminated=terminated)
+    return diff
+
+
+def main() -> int:
+    p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    p.add_argument("--device", default="cuda:0", help="Warp device (default cuda:0)")
+    p.add_argument("--num-envs", type=int, nargs="*", default=[1024, 8192], help="env counts timed (default 1024 8192)")
+    p.add_argument("--compare-envs", type=int, default=256, help="envs of the eager/graphed comparison")
+    p.add_argument("--compare-steps", type=int, default=20, help="steps of the comparison")
+    p.add_argument("--steps", type=int, default=100, help="timed steps per measurement")
+    p.add_argument("--warmup", type=int, default=5, help="untimed steps first")
+    p.add_argument("--tolerance", type=float, default=1e-5, help="largest allowed absolute difference")
+    p.add_argument("--json", default=None, help="also write the results to this JSON file")
+    a = p.parse_args()
+    wp.init()
+    if a.device.startswith("cuda") and not wp.is_cuda_available():
+        print("env_graph_check: no CUDA device (the graphed step is CUDA only)", file=sys.stderr)
+        return 2
+    diff = compare_graphed_eager(a.device, a.compare_envs, a.compare_steps)
+    cuda = a.device.startswith("cuda")
+    print(f"{a.device}: {a.compare_envs} envs, {a.compare_steps} steps, graphed vs eager:")
+    for k in ("obs", "reward", "final_obs", "joint_error", "log", "q"):
+        print(f"  max |diff| {k:12s} {diff[k]:.3g}")
+    print(f"  flags and counters equal: {diff['flags_and_counters_equal']}; graphs captured: {diff['num_graphs']}; "
+          f"static outputs: {diff['static_outputs']}; env-steps ended {diff['ended']}, terminated {diff['terminated']}")
+    ok = diff["flags_and_counters_equal"] and all(diff[k] <= a.tolerance for k in ("obs", "reward", "final_obs",
+                                                                                   "joint_error", "log", "q"))
+    if cuda:
+        ok &= diff["num_graphs"] == 2 and diff["static_outputs"]
+    results = {"compare": diff, "throughput": []}
+    for n in a.num_envs:
+        for graph in ([False, True] if cuda else [False]):
+            r = measure(a.device, n, a.steps, a.warmup, None, False, graph)
+            results["throughput"].append(r)
+            print(row(r), flush=True)
+    if a.json:
+        with open(a.json, "w") as f:
+            json.dump(results, f, indent=1)
+    print("OK" if ok else f"MISMATCH (tolerance {a.tolerance})")
+    return 0 if ok else 1
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,190 @@
+"""ImitationEnv.step makes no host syncs (CPU), and its CUDA-graph replay matches the eager step (CUDA)."""
+
+from __future__ import annotations
+
+import sys
+from contextlib import contextmanager
+
+import pytest
+import torch
+
+from conftest import REPO, cuda_available
+from test_imitation_env import _still, _walk
+from warp_physdiff.imitation.env import ImitationEnv, ImitationEnvConfig
+from warp_physdiff.imitation.library import MotionLibrary
+
+pytestmark = pytest.mark.usefixtures("one_torch_thread")
+
+sys.path.insert(0, str(REPO / "benchmarks"))
+
+_SYNC_METHODS = ("item", "cpu", "numpy", "tolist", "__bool__", "__int__", "__float__", "__index__", "nonzero")
+
+
+class HostSync(AssertionError):
+    """A tensor was read on the host (or given a data-dependent shape) inside the step."""
+
+
+@contextmanager
+def no_host_sync(monkeypatch):
+    """Make every tensor-to-host read raise :class:`HostSync`: ``item``, ``cpu``, ``numpy``,
+    ``tolist``, ``bool()``/``int()``/``float()``/index use, ``nonzero`` (also ``torch.nonzero``,
+    ``torch.masked_select``) and boolean-mask indexing (a data-dependent shape, a sync on CUDA)."""
+
+    def raiser(name):
+        def f(*args, **kwargs):
+            raise HostSync(f"host sync in the step: {name}")
+        return f
+
+    get, set_ = torch.Tensor.__getitem__, torch.Tensor.__setitem__
+
+    def bool_mask(idx) -> bool:
+        items = idx if isinstance(idx, tuple) else (idx,)
+        return any(isinstance(i, torch.Tensor) and i.dtype == torch.bool for i in items)
+
+    def getitem(self, idx):
+        if bool_mask(idx):
+            raise HostSync("host sync in the step: boolean-mask indexing")
+        return get(self, idx)
+
+    def setitem(self, idx, value):
+        if bool_mask(idx):
+            raise HostSync("host sync in the step: boolean-mask assignment")
+        return set_(self, idx, value)
+
+    with monkeypatch.context() as m:
+        for name in _SYNC_METHODS:
+            m.setattr(torch.Tensor, name, raiser(f"Tensor.{name}"))
+        m.setattr(torch, "nonzero", raiser("torch.nonzero"))
+        m.setattr(torch, "masked_select", raiser("torch.masked_select"))
+        m.setattr(torch.Tensor, "__getitem__", getitem)
+        m.setattr(torch.Tensor, "__setitem__", setitem)
+        yield
+
+
+def _library(device="cpu"):
+    return MotionLibrary([_walk(), _still()], device=device)
+
+
+def test_the_guard_catches_host_syncs(monkeypatch):
+    x = torch.arange(4.0)
+    with no_host_sync(monkeypatch):
+        for read in (lambda: x.sum().item(), lambda: bool(x[0] > 1), lambda: float(x[1]), lambda: x.tolist(),
+                     lambda: x.cpu(), lambda: x.numpy(), lambda: x[x > 1], lambda: torch.nonzero(x),
+                     lambda: [0, 1][x.to(torch.int64)[1]]):
+            with pytest.raises(HostSync):
+                read()
+        torch.where(x > 1, x, -x)  # device-side selection is fine
+    assert x.sum().item() == 6.0  # restored afterwards
+
+
+def test_step_makes_no_host_sync(monkeypatch):
+    # short episodes and a tight termination bound: within a few steps envs truncate, terminate
+    # and are reset inside the step, so the masked-reset path runs under the guard too
+    cfg = ImitationEnvConfig(seed=5, episode_frames=2, termination_distance=0.05)
+    env = ImitationEnv(_library(), num_envs=4, config=cfg)
+    env.reset()
+    gen = torch.Generator().manual_seed(0)
+    env.step(torch.zeros(4, 75))  # warm-up (Warp module loading)
+    ended = torch.zeros(4, dtype=torch.bool)
+    for _ in range(4):
+        action = 0.5 * torch.randn(4, 75, generator=gen)
+        with no_host_sync(monkeypatch):
+            obs, reward, terminated, truncated, info = env.step(action)
+        ended |= terminated | truncated
+    assert ended.all() and torch.isfinite(obs).all() and torch.isfinite(reward).all()
+
+
+def test_cuda_graph_step_is_ignored_on_cpu():
+    lib = _library()
+    plain = ImitationEnv(lib, num_envs=3, config=ImitationEnvConfig(seed=2, episode_frames=2))
+    graphed = ImitationEnv(lib, num_envs=3, config=ImitationEnvConfig(seed=2, episode_frames=2, cuda_graph_step=True))
+    assert graphed._graphed is None
+    torch.testing.assert_close(plain.reset(), graphed.reset(), rtol=0, atol=0)
+    for k in range(3):
+        a = torch.full((3, 75), 0.1 * k)
+        pa, ga = plain.step(a), graphed.step(a)
+        for x, y in zip(pa[:4], ga[:4]):
+            assert torch.equal(x, y)
+        assert torch.equal(pa[4]["final_obs"], ga[4]["final_obs"])
+    with pytest.raises(ValueError, match="cuda_graph_step: expected a bool"):
+        ImitationEnvConfig(cuda_graph_step=1)
+
+
+@pytest.mark.cuda
+@pytest.mark.skipif(not cuda_available(), reason="needs a CUDA device")
+def test_graphed_step_matches_the_eager_step_on_cuda():
+    from env_graph_check import compare_graphed_eager
+
+    # 20 steps from the same reset; episodes of 6 steps and a 0.1 m termination bound, so
+    # masked resets (truncations and terminations) happen inside the graphed step, and an
+    # eager reset() at step 10 between replays; the graph replays the eager kernels, so the
+    # results agree bitwise in practice: tolerance 1e-5 on floats, exact on flags and counters
+    diff = compare_graphed_eager("cuda:0", num_envs=64, steps=20)
+    print(diff)
+    assert diff["num_graphs"] == 2 and diff["static_outputs"]
+    assert diff["ended"] > diff["terminated"] > 0  # both truncations and terminations
+    assert diff["flags_and_counters_equal"]
+    for k in ("obs", "reward", "final_obs", "joint_error", "log", "q"):
+        assert diff[k] <= 1e-5, (k, diff[k])
+
+
+class _StaticPointMass:
+    """The point-mass env returning static tensors from ``step``, overwritten in place by the
+    next step (as ``ImitationEnv`` with ``cuda_graph_step`` does on CUDA)."""
+
+    def __init__(self, **kw) -> None:
+        from ppo_point_mass import PointMassEnv
+
+        self.inner = PointMassEnv(**kw)
+        self.num_envs, self.obs_dim, self.act_dim, self.device = (self.inner.num_envs, self.inner.obs_dim,
+                                                                  self.inner.act_dim, self.inner.device)
+        self.out = None
+
+    def reset(self):
+        return self.inner.reset()
+
+    def step(self, action):
+        out = self.inner.step(action)
+        if self.out is None:
+            self.out = tuple(x.clone() for x in out[:4]) + ({"final_obs": out[4]["final_obs"].clone(),
+                                                              "log": {k: v.clone() for k, v in out[4]["log"].items()}},)
+        for d, s in zip(self.out[:4], out[:4]):
+            d.copy_(s)
+        self.out[4]["final_obs"].copy_(out[4]["final_obs"])
+        for k, v in out[4]["log"].items():
+            self.out[4]["log"][k].copy_(v)
+        return self.out
+
+
+def test_ppo_trains_alike_on_static_step_outputs():
+    from warp_physdiff.policy import Args, train
+
+    # the trainer must copy or clone what it keeps of a step before the next one overwrites it
+    args = Args(seed=0, epochs=3, num_steps=8, update_epochs=2, minibatch_size=128, hidden=(16,),
+                reset_every_epoch=False, progress_bar=False)
+    fresh = train(__import__("ppo_point_mass").PointMassEnv(num_envs=32, horizon=5, seed=1), args)
+    static = train(_StaticPointMass(num_envs=32, horizon=5, seed=1), args)
+    timing = ("charts/env_steps_per_s", "charts/epoch_time_s")
+    assert [{k: v for k, v in m.items() if k not in timing} for m in fresh.metrics] == \
+        [{k: v for k, v in m.items() if k not in timing} for m in static.metrics]
+    for a, b in zip(fresh.model.parameters(), static.model.parameters()):
+        assert torch.equal(a, b)
+
+
+def test_train_imitation_cli_graph_env_step_flag(tmp_path, capsys):
+    import json
+
+    from warp_physdiff.cli import main
+    from warp_physdiff.imitation.projector import PhysicsProjector
+
+    corpus = tmp_path / "corpus"
+    (corpus / "motions").mkdir(parents=True)
+    _walk(T=20).save(corpus / "motions" / "c0.npz")
+    clips = [{"id": "c0", "split": "train", "num_frames": 20, "motion": "motions/c0.npz"}]
+    (corpus / "index.json").write_text(json.dumps({"version": 1, "fps": 30, "clips": clips}))
+    out = tmp_path / "run"
+    argv = ["train-imitation", "--corpus", str(corpus), "--out", str(out), "--device", "cpu", "--num-envs", "4",
+            "--num-steps", "2", "--minibatch-size", "8", "--epochs", "1", "--no-progress", "--graph-env-step"]
+    assert main(argv) == 0  # on CPU the option is ignored: an eager run
+    assert "epochs done: 1" in capsys.readouterr().out
+    assert PhysicsProjector(out / "checkpoints" / "epoch_000001").env_config.cuda_graph_step is True

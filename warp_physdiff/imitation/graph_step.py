@@ -1,0 +1,178 @@
+"""One CUDA graph for the whole :meth:`ImitationEnv.step` (``ImitationEnvConfig.cuda_graph_step``).
+
+Mechanism
+---------
+``torch.cuda.CUDAGraph`` captures the step, with Warp launching on torch's capture stream
+(``wp.ScopedStream(wp.stream_from_torch(capture_stream), sync_enter=False, sync_exit=False)``:
+no event crosses the capture boundary). Torch owns the capture, so torch's caching allocator
+serves the step's temporaries from the graph's private memory pool and they keep their addresses
+from replay to replay. The simulator is stepped with ``Simulator.step(..., graph=False)``: its own
+substep graph (``SimConfig.cuda_graph``) cannot be nested in, or launched inside, the outer
+capture, so the same kernels are captured one by one into the outer graph instead.
+
+What one replay does: read the static action buffer, write the PD targets and the root wrench,
+run the simulator's ``2 substeps`` integration steps, compute reward, termination and truncation,
+reset the envs that ended (counter-based episode draws, :meth:`MotionLibrary.sample_starts`:
+device tensors only, so a replay draws what an eager step would), compute the observations, and
+copy every output into static output tensors.
+
+Python-side state and how it is kept consistent
+-----------------------------------------------
+* The env's double-buffered simulator states swap every step, so there are two graphs, one per
+  buffer order (keyed by the current state object), captured on first use and replayed
+  alternately; they share one memory pool (they never run at the same time, and nothing inside
+  the pool outlives a replay: outputs are copied into tensors allocated outside it).
+* The per-env counters ``clip``, ``frame``, ``episode_step`` and ``episode_count`` (int64 device
+  tensors, never Python ints) are rebound by the eager step; here they live in fixed
+  "persistent" tensors that each replay reads and overwrites in place. Eager code that rebinds
+  them between steps (``reset``, ``reset_to``, ``reset_envs``, ``load_state_dict``) is picked up
+  before the next replay by a device copy into the persistent tensors (no host sync).
+* The first graphed call is the warm-up torch's CUDA-graph rules ask for: it runs the step
+  eagerly (on a side stream, Warp on the same stream), which loads the Warp modules and makes
+  torch's lazy allocations, and returns its result in the static output tensors. Graphs are
+  captured from the second call on (capture itself runs nothing; the replay that follows it
+  does the step).
+
+Outputs
+-------
+``step`` returns the *same* tensors every call (``obs``, ``reward``, ``terminated``,
+``truncated`` and those of ``info``, including ``info["log"]``), overwritten in place by the next
+``step``. A caller that keeps any of them across steps must ``clone()`` them (copying them into
+preallocated storage, ``storage[t] = reward``, is a copy too).
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+import torch
+import warp as wp
+
+__all__ = ["GraphedStep", "PERSISTENT_FIELDS"]
+
+PERSISTENT_FIELDS = ("clip", "frame", "episode_step", "episode_count")
+"""The env's per-env counters (int64 ``[B]`` device tensors) that a graphed step updates in place."""
+
+
+def _clone(tree: Any) -> Any:
+    if isinstance(tree, torch.Tensor):
+        return tree.detach().clone()
+    if isinstance(tree, dict):
+        return {k: _clone(v) for k, v in tree.items()}
+    if isinstance(tree, tuple):
+        return tuple(_clone(v) for v in tree)
+    raise ValueError(f"step output: expected tensors, dicts and tuples, got {type(tree).__name__}")
+
+
+def _copy(dst: Any, src: Any) -> None:
+    if isinstance(dst, torch.Tensor):
+        dst.copy_(src)
+    elif isinstance(dst, dict):
+        if set(dst) != set(src):
+            raise ValueError(f"step output: expected the keys {sorted(dst)}, got {sorted(src)}")
+        for k in dst:
+            _copy(dst[k], src[k])
+    else:
+        for d, s in zip(dst, src, strict=True):
+            _copy(d, s)
+
+
+class GraphedStep:
+    """The graphed :meth:`ImitationEnv.step` of one env on a CUDA device (see the module docstring).
+
+    Args:
+        env: the env (on CUDA); ``env._step(action, sim_graph)`` is the step that gets captured.
+    """
+
+    def __init__(self, env) -> None:
+        if env.device.type != "cuda":
+            raise ValueError(f"env: expected an env on a CUDA device, got {env.device}")
+        self.env = env
+        self.device = env.device
+        self._stream: torch.cuda.Stream | None = None
+        self._wp_stream = None
+        self._pool = None
+        self._graphs: dict[int, tuple] = {}
+        self._action: torch.Tensor | None = None
+        self._persist: dict[str, torch.Tensor] | None = None
+        self._out: tuple | None = None
+
+    @property
+    def num_graphs(self) -> int:
+        """Graphs captured so far (0, 1 or 2: one per simulator buffer order)."""
+        return len(self._graphs)
+
+    def step(self, action: torch.Tensor):
+        """One step of every env; returns ``(obs, reward, terminated, truncated, info)`` as
+        :meth:`ImitationEnv.step`, in static tensors overwritten by the next call."""
+        env = self.env
+        shape = (env.num_envs, env.act_dim)
+        if not isinstance(action, torch.Tensor) or tuple(action.shape) != shape:
+            got = tuple(action.shape) if isinstance(action, torch.Tensor) else type(action).__name__
+            raise ValueError(f"action: expected a tensor of shape [{shape[0]}, {shape[1]}], got {got}")
+        with torch.no_grad():
+            if self._out is None:
+                return self._warm_up(action)
+            self._action.copy_(action)
+            self._bind_persistent()
+            entry = self._graphs.get(id(env._states[0]))
+            if entry is None:
+                entry = self._capture()
+            entry[0].replay()
+        env._states = [env._states[1], env._states[0]]
+        return self._outputs()
+
+    # ------------------------------------------------------------------------------ internals
+    def _warm_up(self, action: torch.Tensor):
+        env, dev = self.env, self.device
+        current = torch.cuda.current_stream(dev)
+        side = torch.cuda.Stream(device=dev)
+        side.wait_stream(current)
+        with torch.cuda.stream(side), wp.ScopedStream(wp.stream_from_torch(side), sync_enter=True, sync_exit=True):
+            out = env._step(action.to(dev, torch.float32), sim_graph=False)
+        current.wait_stream(side)
+        # static tensors, allocated on the caller's stream outside any graph pool
+        self._action = torch.zeros((env.num_envs, env.act_dim), dtype=torch.float32, device=dev)
+        self._out = _clone(out)
+        self._persist = {k: getattr(env, k).clone() for k in PERSISTENT_FIELDS}
+        for k, t in self._persist.items():
+            setattr(env, k, t)
+        self._stream = side
+        self._wp_stream = wp.stream_from_torch(side)
+        self._pool = torch.cuda.graph_pool_handle()
+        return self._outputs()
+
+    def _bind_persistent(self) -> None:
+        """Make the env's counters the persistent tensors again (device copies, no host sync)."""
+        env = self.env
+        for k, t in self._persist.items():
+            cur = getattr(env, k)
+            if cur is not t:
+                t.copy_(cur)
+                setattr(env, k, t)
+
+    def _capture(self) -> tuple:
+        env = self.env
+        states = list(env._states)
+        g = torch.cuda.CUDAGraph()
+        try:
+            with torch.cuda.device(self.device), torch.cuda.graph(g, pool=self._pool, stream=self._stream):
+                with wp.ScopedStream(self._wp_stream, sync_enter=False, sync_exit=False):
+                    out = env._step(self._action, sim_graph=False)
+                # outputs first: info["clip"] is the persistent clip tensor itself
+                _copy(self._out, out)
+                for k, t in self._persist.items():
+                    t.copy_(getattr(env, k))
+        finally:
+            # the capture ran nothing: put the Python-side state back as it was
+            env._states = states
+            for k, t in self._persist.items():
+                setattr(env, k, t)
+        # the graph holds the state arrays' pointers: keep the objects alive with it
+        entry = (g, states)
+        self._graphs[id(states[0])] = entry
+        return entry
+
+    def _outputs(self):
+        obs, reward, terminated, truncated, info = self._out
+        return obs, reward, terminated, truncated, {**info, "log": dict(info["log"])}
