@@ -188,3 +188,15 @@ def test_train_imitation_cli_graph_env_step_flag(tmp_path, capsys):
     assert main(argv) == 0  # on CPU the option is ignored: an eager run
     assert "epochs done: 1" in capsys.readouterr().out
     assert PhysicsProjector(out / "checkpoints" / "epoch_000001").env_config.cuda_graph_step is True
+
+
+def test_the_eager_step_rebinds_only_what_the_graphed_step_keeps():
+    # the graphed step carries these from replay to replay; any other attribute the step rebinds
+    # would be frozen at its capture-time value (the capture also raises on one)
+    from warp_physdiff.imitation.graph_step import STEP_REBINDS, rebound_attributes
+
+    env = ImitationEnv(_library(), num_envs=2, config=ImitationEnvConfig(episode_frames=1))
+    env.reset()
+    before = {k: id(v) for k, v in vars(env).items()}
+    env._step(torch.zeros(2, 75), sim_graph=False)  # episode_frames=1: every env is reset too
+    assert rebound_attributes(env, before) == STEP_REBINDS

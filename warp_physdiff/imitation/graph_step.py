@@ -48,10 +48,17 @@ from typing import Any
 import torch
 import warp as wp
 
-__all__ = ["GraphedStep", "PERSISTENT_FIELDS"]
+__all__ = ["GraphedStep", "PERSISTENT_FIELDS", "STEP_REBINDS", "rebound_attributes"]
 
 PERSISTENT_FIELDS = ("clip", "frame", "episode_step", "episode_count")
 """The env's per-env counters (int64 ``[B]`` device tensors) that a graphed step updates in place."""
+STEP_REBINDS = frozenset(PERSISTENT_FIELDS) | {"_states"}
+"""Every env attribute the eager step rebinds: the counters and the simulator buffer order."""
+
+
+def rebound_attributes(env, before: dict[str, int]) -> set[str]:
+    """Names of ``env``'s attributes that are not the objects ``before`` (``{name: id(value)}``) named."""
+    return {k for k, v in vars(env).items() if before.get(k) != id(v)}
 
 
 def _clone(tree: Any) -> Any:
@@ -154,11 +161,16 @@ class GraphedStep:
     def _capture(self) -> tuple:
         env = self.env
         states = list(env._states)
+        before = {k: id(v) for k, v in vars(env).items()}
         g = torch.cuda.CUDAGraph()
         try:
             with torch.cuda.device(self.device), torch.cuda.graph(g, pool=self._pool, stream=self._stream):
                 with wp.ScopedStream(self._wp_stream, sync_enter=False, sync_exit=False):
                     out = env._step(self._action, sim_graph=False)
+                extra = rebound_attributes(env, before) - STEP_REBINDS
+                if extra:  # state the replays would not carry from step to step
+                    raise RuntimeError(f"graphed step: the step rebinds env attributes {sorted(extra)} that "
+                                       f"GraphedStep does not keep (PERSISTENT_FIELDS)")
                 # outputs first: info["clip"] is the persistent clip tensor itself
                 _copy(self._out, out)
                 for k, t in self._persist.items():
