@@ -43,6 +43,7 @@ preallocated storage, ``storage[t] = reward``, is a copy too).
 
 from __future__ import annotations
 
+import gc
 from typing import Any
 
 import torch
@@ -163,6 +164,8 @@ class GraphedStep:
         states = list(env._states)
         before = {k: id(v) for k, v in vars(env).items()}
         g = torch.cuda.CUDAGraph()
+        gc_was_on = gc.isenabled()
+        gc.disable()  # no Warp array of earlier garbage freed on the capture stream (torch.cuda.graph collects first)
         try:
             with torch.cuda.device(self.device), torch.cuda.graph(g, pool=self._pool, stream=self._stream):
                 with wp.ScopedStream(self._wp_stream, sync_enter=False, sync_exit=False):
@@ -176,6 +179,8 @@ class GraphedStep:
                 for k, t in self._persist.items():
                     t.copy_(getattr(env, k))
         finally:
+            if gc_was_on:
+                gc.enable()
             # the capture ran nothing: put the Python-side state back as it was
             env._states = states
             for k, t in self._persist.items():
