@@ -200,3 +200,20 @@ def test_the_eager_step_rebinds_only_what_the_graphed_step_keeps():
     before = {k: id(v) for k, v in vars(env).items()}
     env._step(torch.zeros(2, 75), sim_graph=False)  # episode_frames=1: every env is reset too
     assert rebound_attributes(env, before) == STEP_REBINDS
+
+
+@pytest.mark.cuda
+@pytest.mark.skipif(not cuda_available(), reason="needs a CUDA device")
+def test_ppo_on_the_graphed_cuda_env_matches_the_eager_one():
+    from warp_physdiff.policy import Args, train
+
+    # reset_every_epoch (the default) puts an eager reset() between graphed epochs
+    args = Args(seed=0, epochs=2, num_steps=4, minibatch_size=24, hidden=(32,), progress_bar=False)
+    lib = _library("cuda:0")
+    runs = []
+    for graphed in (False, True):
+        cfg = ImitationEnvConfig(seed=3, episode_frames=3, cuda_graph_step=graphed)
+        runs.append(train(ImitationEnv(lib, num_envs=6, config=cfg, device="cuda:0"), args))
+    for a, b in zip(*(r.metrics for r in runs)):
+        for k in ("charts/mean_reward", "charts/episodes_ended", "env/joint_error_m", "losses/value_loss"):
+            assert abs(a[k] - b[k]) <= 1e-5 * max(1.0, abs(a[k])), (k, a[k], b[k])
