@@ -178,6 +178,10 @@ class GraphedStep:
                 _copy(self._out, out)
                 for k, t in self._persist.items():
                     t.copy_(getattr(env, k))
+        except Exception as exc:
+            raise RuntimeError(f"ImitationEnvConfig.cuda_graph_step: capturing the env step as a CUDA graph failed "
+                               f"({type(exc).__name__}: {exc}); the eager step (cuda_graph_step=False) does not "
+                               f"depend on it") from exc
         finally:
             if gc_was_on:
                 gc.enable()
