@@ -5,6 +5,7 @@ from __future__ import annotations
 import sys
 from contextlib import contextmanager
 
+import numpy as np
 import pytest
 import torch
 
@@ -51,7 +52,18 @@ def no_host_sync(monkeypatch):
             raise HostSync("host sync in the step: boolean-mask assignment")
         return set_(self, idx, value)
 
+    as_tensor = torch.as_tensor
+
+    def from_host(data, *args, **kwargs):
+        # a tensor made from host data (a Python list, a number, a numpy array) is a host-to-device
+        # copy on CUDA, which a graph capture refuses; existing tensors pass through
+        if not isinstance(data, torch.Tensor):
+            raise HostSync("host-to-device copy in the step: torch.as_tensor of host data")
+        return as_tensor(data, *args, **kwargs)
+
     with monkeypatch.context() as m:
+        m.setattr(torch, "tensor", raiser("host-to-device copy: torch.tensor"))
+        m.setattr(torch, "as_tensor", from_host)
         for name in _SYNC_METHODS:
             m.setattr(torch.Tensor, name, raiser(f"Tensor.{name}"))
         m.setattr(torch, "nonzero", raiser("torch.nonzero"))
@@ -70,10 +82,12 @@ def test_the_guard_catches_host_syncs(monkeypatch):
     with no_host_sync(monkeypatch):
         for read in (lambda: x.sum().item(), lambda: bool(x[0] > 1), lambda: float(x[1]), lambda: x.tolist(),
                      lambda: x.cpu(), lambda: x.numpy(), lambda: x[x > 1], lambda: torch.nonzero(x),
-                     lambda: [0, 1][x.to(torch.int64)[1]]):
+                     lambda: [0, 1][x.to(torch.int64)[1]], lambda: torch.tensor([1.0, 0.0]),
+                     lambda: torch.as_tensor(np.arange(3)), lambda: torch.as_tensor([1, 2])):
             with pytest.raises(HostSync):
                 read()
         torch.where(x > 1, x, -x)  # device-side selection is fine
+        torch.as_tensor(x, dtype=torch.float64)  # a tensor already on its device is fine
     assert x.sum().item() == 6.0  # restored afterwards
 
 

@@ -265,6 +265,16 @@ def sixd_to_quat(d6):
     return matrix_to_quat(sixd_to_matrix(d6))
 
 
+def _like(x, ref):
+    """``x`` (a tensor, a number or an array) as a tensor of ``ref``'s dtype and device; a number
+    becomes a device-side fill, not a host-to-device copy."""
+    if isinstance(x, torch.Tensor):
+        return x.to(dtype=ref.dtype, device=ref.device)
+    if isinstance(x, (int, float)):
+        return ref.new_full((), float(x))
+    return torch.as_tensor(x, dtype=ref.dtype, device=ref.device)
+
+
 def quat_slerp(q0, q1, t):
     """Spherical linear interpolation between unit quaternions (..., 4) at fractions ``t``.
 
@@ -273,7 +283,7 @@ def quat_slerp(q0, q1, t):
     """
     xp = _xp(q0)
     if _is_torch(q0):
-        t = torch.as_tensor(t, dtype=q0.dtype, device=q0.device)[..., None]
+        t = _like(t, q0)[..., None]
     else:
         t = np.asarray(t, dtype=q0.dtype)[..., None]
     dot = (q0 * q1).sum(-1, keepdims=True)
@@ -292,7 +302,7 @@ def quat_from_axis_angle(axis, angle):
     """Quaternions (..., 4) for rotations of ``angle`` [rad] (scalar or (...)) about unit ``axis`` (..., 3)."""
     xp = _xp(axis)
     if _is_torch(axis):
-        angle = torch.as_tensor(angle, dtype=axis.dtype, device=axis.device)[..., None]
+        angle = _like(angle, axis)[..., None]
     else:
         angle = np.asarray(angle, dtype=np.result_type(axis, np.float32))[..., None]
     half = 0.5 * angle
@@ -305,14 +315,10 @@ def quat_yaw(q):
 
     The heading is the direction of the body's X (forward) axis projected onto the ground.
     """
-    fwd = quat_rotate(q, _xp(q).zeros_like(q[..., 1:]) + _unit_x(q))
+    x_axis = _xp(q).zeros_like(q[..., 1:])
+    x_axis[..., 0] = 1.0  # made on q's device: no host-to-device copy (a CUDA graph capture refuses one)
+    fwd = quat_rotate(q, x_axis)
     return torch.atan2(fwd[..., 1], fwd[..., 0]) if _is_torch(q) else np.arctan2(fwd[..., 1], fwd[..., 0])
-
-
-def _unit_x(q):
-    if _is_torch(q):
-        return torch.tensor([1.0, 0.0, 0.0], dtype=q.dtype, device=q.device)
-    return np.array([1.0, 0.0, 0.0], dtype=q.dtype)
 
 
 def quat_heading(q):

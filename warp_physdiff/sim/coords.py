@@ -17,11 +17,19 @@ from ..motion import rotations as rot
 __all__ = ["q_from_pose", "pose_from_q", "qd_from_q_pair"]
 
 
+_INDEX_CACHE: dict = {}
+"""Index tensors per (indices, device): made once, so later calls copy nothing to the device."""
+
+
 def _take(x, idx, axis):
     if rot._is_torch(x):
         import torch
 
-        return x.index_select(axis % x.ndim, torch.as_tensor(idx, device=x.device))
+        key = (tuple(int(i) for i in idx), str(x.device))
+        t = _INDEX_CACHE.get(key)
+        if t is None:
+            t = _INDEX_CACHE[key] = torch.as_tensor(np.asarray(idx, dtype=np.int64), device=x.device)
+        return x.index_select(axis % x.ndim, t)
     return np.take(x, idx, axis=axis)
 
 
