@@ -5,7 +5,9 @@ from __future__ import annotations
 
 import dataclasses
 import importlib.util
+import json
 import os
+import re
 import sys
 
 import numpy as np
@@ -20,6 +22,8 @@ from warp_physdiff.imitation.projector import PhysicsProjector
 from conftest import REPO
 
 RUN = REPO / "training" / "imitation"
+RUN_EPOCH = int(json.loads((RUN / "checkpoints" / "latest.json").read_text())["checkpoint"].split("_")[1])
+"""The epoch of the run's latest checkpoint (the shipped policy is exported from it)."""
 
 
 @pytest.fixture(scope="module")
@@ -112,17 +116,17 @@ def test_export_policy_matches_the_checkpoint(tmp_path, capsys):
     assert set(files) == {"policy.pt", "config.json", "NOTICE.md"}
     assert sum(files.values()) < 20e6
     data = torch.load(tmp_path / "pol" / "policy.pt", weights_only=True)
-    assert data["epoch"] == 197 and not any(k.startswith("critic.") for k in data["weights"])
+    assert data["epoch"] == RUN_EPOCH and not any(k.startswith("critic.") for k in data["weights"])
     notice = (tmp_path / "pol" / "NOTICE.md").read_text()
-    assert "non-commercial" in notice and "epoch 197" in notice
+    assert "non-commercial" in notice and f"epoch {RUN_EPOCH}," in notice
     exported, cfg_e, info = load_policy(tmp_path / "pol")
     full, cfg_c, _ = load_policy(RUN)
-    assert cfg_e == cfg_c and info["epoch"] == 197
+    assert cfg_e == cfg_c and info["epoch"] == RUN_EPOCH
     obs = torch.randn(16, full.obs_dim, generator=torch.Generator().manual_seed(0)) * 2
     torch.testing.assert_close(exported.act(obs), full.act(obs), rtol=0, atol=0)
     # the projector takes the exported folder (its env config included) and ships it by default
     proj = PhysicsProjector(tmp_path / "pol")
-    assert proj.env_config == cfg_c and proj.policy_info["epoch"] == 197
+    assert proj.env_config == cfg_c and proj.policy_info["epoch"] == RUN_EPOCH
     shipped = PhysicsProjector()
     assert shipped.policy_info["source"] == str(SHIPPED_POLICY)
     torch.testing.assert_close(shipped.policy.act(obs), full.act(obs), rtol=0, atol=0)
