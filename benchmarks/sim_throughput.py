@@ -24,6 +24,7 @@ Usage: ``python benchmarks/sim_throughput.py [--quick] [--cuda-only] [--device c
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import os
 import time
 
@@ -59,7 +60,7 @@ def measure_ours(num_envs: int, device: str, seconds: float, config: SimConfig |
         if elapsed >= seconds:
             break
     samples = steps * num_envs / elapsed
-    layout = "" if config.kernel_layout == "fused" else f", {config.kernel_layout}"
+    layout = "" if sim.kernel_layout == "fused" else f", {sim.kernel_layout}"
     return _row(f"ours ({device}{layout})", num_envs, config.dt, samples * config.steps_per_control, int(a.nonfinite.numpy().sum()))
 
 
@@ -277,10 +278,10 @@ def main(argv=None) -> int:
     for dev in devices if "ours" in args.engines else []:
         counts = args.envs or (cpu_counts if dev == "cpu" else gpu_counts)
         for n in counts:
-            rows.append(measure_ours(n, dev, seconds, cfg))
-        if dev != "cpu":  # the per-level kernels: more threads per env, more launches
+            rows.append(measure_ours(n, dev, seconds, dataclasses.replace(cfg, kernel_layout="fused")))
+        if dev != "cpu":  # the per-level kernels (the CUDA default): more threads per env, more launches
             for n in counts:
-                rows.append(measure_ours(n, dev, seconds, SimConfig(kernel_layout="levels")))
+                rows.append(measure_ours(n, dev, seconds, dataclasses.replace(cfg, kernel_layout="levels")))
     if "mujoco_warp" not in args.engines:
         pass
     elif cuda and mj_dt is not None:

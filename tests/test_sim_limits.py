@@ -155,12 +155,14 @@ def test_config_dict_without_the_key_means_limits_off():
         SimConfig(joint_limits="yes")
 
 
-def test_shipped_policy_config_runs_without_limits():
+def test_configs_saved_before_limits_run_without_them():
     import json
     from importlib import resources
     cfg = json.loads(resources.files("warp_physdiff").joinpath("assets/imitation/config.json").read_text())
-    assert "joint_limits" not in cfg["env"]["sim"]
-    assert ImitationEnvConfig.from_dict(cfg["env"]).sim.joint_limits is False
+    # the shipped policy (trained with limits since epoch 198) says so explicitly
+    assert ImitationEnvConfig.from_dict(cfg["env"]).sim.joint_limits is cfg["env"]["sim"]["joint_limits"]
+    old = dict(cfg["env"], sim={k: v for k, v in cfg["env"]["sim"].items() if k != "joint_limits"})
+    assert ImitationEnvConfig.from_dict(old).sim.joint_limits is False  # saved before limits existed
 
 
 def test_gradient_through_an_active_limit_matches_finite_differences():

@@ -126,7 +126,16 @@ class Simulator:
         self._graphs: dict[tuple[int, int, int], tuple] = {}  # CUDA graph per (state_in, state_out, control)
         self._fd_cache: dict[int, tuple[_Scratch, State]] = {}
         # the differentiable path: body indices per tree depth level (see step())
-        self._levels = _depth_levels(model) if requires_grad or self.config.kernel_layout == "levels" else None
+        self._levels = _depth_levels(model) if requires_grad or self.kernel_layout == "levels" else None
+
+    @property
+    def kernel_layout(self) -> str:
+        """The layout this simulator runs: ``SimConfig.kernel_layout`` with "auto" resolved
+        ("levels" on CUDA, "fused" on CPU)."""
+        layout = self.config.kernel_layout
+        if layout == "auto":
+            layout = "levels" if wp.get_device(self.device).is_cuda else "fused"
+        return layout
 
     # -- construction -------------------------------------------------------------------------
     def make_state(self) -> State:

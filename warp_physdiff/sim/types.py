@@ -43,11 +43,12 @@ class SimConfig:
         friction_vel_eps: tangential speed below which Coulomb friction becomes viscous [m/s].
         ground_height: height of the ground plane [m].
         cuda_graph: on CUDA, capture the substep loop of :meth:`Simulator.step` as a CUDA graph.
-        kernel_layout: "fused" (kinematics, ABA and integration one thread per env, one launch
-            each; fastest on CPU) or "levels" (one launch per tree depth level with a thread per
-            env and body, the differentiable path's kernels; more threads for GPUs). Same
-            dynamics up to float32 rounding. ``Simulator(requires_grad=True)`` always uses
-            "levels".
+        kernel_layout: "auto" (default: "fused" on CPU, "levels" on CUDA), "fused" (kinematics,
+            ABA and integration one thread per env, one launch each; fastest on CPU) or "levels"
+            (one launch per tree depth level with a thread per env and body, the differentiable
+            path's kernels; 1.8x the fused layout's throughput at 8192 envs on one H100, see
+            docs/sim.md). Same dynamics up to float32 rounding. ``Simulator(requires_grad=True)``
+            always uses "levels".
         joint_limits: enforce ``BodySpec.joint_range`` on every ball joint (per axis of the
             rotation vector ``log(q)``; one-sided implicit spring-damper, see docs/sim.md).
             Configs restored by :meth:`from_dict` without this key get False (they ran without).
@@ -63,7 +64,7 @@ class SimConfig:
     friction_vel_eps: float = 0.01
     ground_height: float = 0.0
     cuda_graph: bool = True
-    kernel_layout: str = "fused"
+    kernel_layout: str = "auto"
     joint_limits: bool = True
     limit_stiffness: float = 2.0e4
     limit_damping: float = 100.0
@@ -97,8 +98,8 @@ class SimConfig:
             v = getattr(self, name)
             if not (np.isfinite(v) and v >= 0):
                 raise ValueError(f"SimConfig.{name}: expected a non-negative number, got {v!r}")
-        if self.kernel_layout not in ("fused", "levels"):
-            raise ValueError(f"SimConfig.kernel_layout: expected 'fused' or 'levels', got {self.kernel_layout!r}")
+        if self.kernel_layout not in ("auto", "fused", "levels"):
+            raise ValueError(f"SimConfig.kernel_layout: expected 'auto', 'fused' or 'levels', got {self.kernel_layout!r}")
         if self.friction_vel_eps <= 0:
             raise ValueError(f"SimConfig.friction_vel_eps: expected a positive speed, got {self.friction_vel_eps!r}")
 
