@@ -16,6 +16,8 @@ record the CPU rollouts elsewhere and compare against the file:
 from __future__ import annotations
 
 import argparse
+import sys
+from pathlib import Path
 
 import numpy as np
 import warp as wp
@@ -93,6 +95,7 @@ def main(argv=None) -> int:
         cpu = list(ref[f"q_{i}"]) if ref is not None else None
         first, last = cpu_cuda_difference(cfg, cpu=cpu)
         print(f"CPU vs CUDA, 64 envs, {name}: max|dq| after 1 control step {first:.3g}, after 1 s {last:.3g}")
+    sys.path.insert(0, str(Path(__file__).resolve().parent))  # the sibling script, also under python -P
     from sim_throughput import measure_ours, print_table
 
     seconds = 0.5 if args.quick else 3.0
