@@ -44,12 +44,12 @@ preallocated storage, ``storage[t] = reward``, is a copy too).
 from __future__ import annotations
 
 import gc
-from typing import Any
+from typing import Any, Callable
 
 import torch
 import warp as wp
 
-__all__ = ["GraphedStep", "PERSISTENT_FIELDS", "STEP_REBINDS", "rebound_attributes"]
+__all__ = ["EnvGraphs", "GraphedStep", "PERSISTENT_FIELDS", "STEP_REBINDS", "rebound_attributes"]
 
 PERSISTENT_FIELDS = ("clip", "frame", "episode_step", "episode_count")
 """The env's per-env counters (int64 ``[B]`` device tensors) that a graphed step updates in place."""
@@ -85,6 +85,123 @@ def _copy(dst: Any, src: Any) -> None:
             _copy(d, s)
 
 
+class EnvGraphs:
+    """CUDA graphs of one step-like callable of an env, one per simulator buffer order (the
+    mechanism of the module docstring, shared by :class:`GraphedStep` and the projection's
+    graphed control step, :class:`~warp_physdiff.imitation.tracking.TrackingLoop`).
+
+    The callable ``fn()`` takes no arguments: it reads its inputs from static tensors (allocated
+    outside the graph pool, updated in place by the caller) and the env's persistent counters, and
+    may rebind only :data:`STEP_REBINDS` of the env. :meth:`warm_up` runs it once eagerly on a side
+    stream; :meth:`replay` captures it on first use per buffer order (running ``finish(out)``
+    inside the capture, where the outputs are copied into static tensors) and replays it.
+
+    Args:
+        env: the env (on CUDA).
+        option: the config field that turns graphing on (named in a failed capture's message).
+    """
+
+    def __init__(self, env, option: str) -> None:
+        if env.device.type != "cuda":
+            raise ValueError(f"env: expected an env on a CUDA device, got {env.device}")
+        self.env = env
+        self.device = env.device
+        self.option = option
+        self._stream: torch.cuda.Stream | None = None
+        self._wp_stream = None
+        self._pool = None
+        self._graphs: dict[int, tuple] = {}
+        self._persist: dict[str, torch.Tensor] | None = None
+
+    @property
+    def num_graphs(self) -> int:
+        """Graphs captured so far (0, 1 or 2: one per simulator buffer order)."""
+        return len(self._graphs)
+
+    @property
+    def warm(self) -> bool:
+        """Whether :meth:`warm_up` has run."""
+        return self._persist is not None
+
+    def warm_up(self, fn: Callable[[], Any]) -> Any:
+        """Run ``fn()`` eagerly on a side stream (Warp on the same stream; module loading and
+        torch's lazy allocations happen here) and make the env's counters persistent tensors."""
+        env, dev = self.env, self.device
+        current = torch.cuda.current_stream(dev)
+        side = torch.cuda.Stream(device=dev)
+        side.wait_stream(current)
+        with torch.no_grad(), torch.cuda.stream(side), \
+                wp.ScopedStream(wp.stream_from_torch(side), sync_enter=True, sync_exit=True):
+            out = fn()
+        current.wait_stream(side)
+        # persistent counters, allocated on the caller's stream outside any graph pool
+        self._persist = {k: getattr(env, k).clone() for k in PERSISTENT_FIELDS}
+        for k, t in self._persist.items():
+            setattr(env, k, t)
+        self._stream = side
+        self._wp_stream = wp.stream_from_torch(side)
+        self._pool = torch.cuda.graph_pool_handle()
+        return out
+
+    def replay(self, fn: Callable[[], Any], finish: Callable[[Any], None]) -> None:
+        """One replay of ``fn`` for the current buffer order (captured first if new); afterwards
+        the env's buffer order is the one ``fn`` left (as an eager call would)."""
+        if not self.warm:
+            raise ValueError("EnvGraphs.replay: expected warm_up() to have run first")
+        self._bind_persistent()
+        entry = self._graphs.get(id(self.env._states[0]))
+        if entry is None:
+            entry = self._capture(fn, finish)
+        entry[0].replay()
+        self.env._states = list(entry[2])
+
+    def _bind_persistent(self) -> None:
+        """Make the env's counters the persistent tensors again (device copies, no host sync)."""
+        env = self.env
+        for k, t in self._persist.items():
+            cur = getattr(env, k)
+            if cur is not t:
+                t.copy_(cur)
+                setattr(env, k, t)
+
+    def _capture(self, fn: Callable[[], Any], finish: Callable[[Any], None]) -> tuple:
+        env = self.env
+        states = list(env._states)
+        before = {k: id(v) for k, v in vars(env).items()}
+        g = torch.cuda.CUDAGraph()
+        gc_was_on = gc.isenabled()
+        gc.disable()  # no Warp array of earlier garbage freed on the capture stream (torch.cuda.graph collects first)
+        try:
+            with torch.no_grad(), torch.cuda.device(self.device), \
+                    torch.cuda.graph(g, pool=self._pool, stream=self._stream):
+                with wp.ScopedStream(self._wp_stream, sync_enter=False, sync_exit=False):
+                    out = fn()
+                extra = rebound_attributes(env, before) - STEP_REBINDS
+                if extra:  # state the replays would not carry from step to step
+                    raise RuntimeError(f"graphed step: the step rebinds env attributes {sorted(extra)} that "
+                                       f"the graphs do not keep (PERSISTENT_FIELDS)")
+                after = list(env._states)
+                # outputs first: they may be the persistent tensors themselves (info["clip"])
+                finish(out)
+                for k, t in self._persist.items():
+                    t.copy_(getattr(env, k))
+        except Exception as exc:
+            raise RuntimeError(f"{self.option}: capturing the step as a CUDA graph failed "
+                               f"({type(exc).__name__}: {exc}); the eager step ({self.option.split('.')[-1]}=False) "
+                               f"does not depend on it") from exc
+        finally:
+            if gc_was_on:
+                gc.enable()
+            # the capture ran nothing: put the Python-side state back as it was
+            env._states = states
+            for k, t in self._persist.items():
+                setattr(env, k, t)
+        # the graph holds the state arrays' pointers: keep the objects alive with it
+        entry = (g, states, after)
+        self._graphs[id(states[0])] = entry
+        return entry
+
+
 class GraphedStep:
     """The graphed :meth:`ImitationEnv.step` of one env on a CUDA device (see the module docstring).
 
@@ -93,22 +210,16 @@ class GraphedStep:
     """
 
     def __init__(self, env) -> None:
-        if env.device.type != "cuda":
-            raise ValueError(f"env: expected an env on a CUDA device, got {env.device}")
         self.env = env
+        self._graphs = EnvGraphs(env, "ImitationEnvConfig.cuda_graph_step")
         self.device = env.device
-        self._stream: torch.cuda.Stream | None = None
-        self._wp_stream = None
-        self._pool = None
-        self._graphs: dict[int, tuple] = {}
         self._action: torch.Tensor | None = None
-        self._persist: dict[str, torch.Tensor] | None = None
         self._out: tuple | None = None
 
     @property
     def num_graphs(self) -> int:
         """Graphs captured so far (0, 1 or 2: one per simulator buffer order)."""
-        return len(self._graphs)
+        return self._graphs.num_graphs
 
     def step(self, action: torch.Tensor):
         """One step of every env; returns ``(obs, reward, terminated, truncated, info)`` as
@@ -120,79 +231,14 @@ class GraphedStep:
             raise ValueError(f"action: expected a tensor of shape [{shape[0]}, {shape[1]}], got {got}")
         with torch.no_grad():
             if self._out is None:
-                return self._warm_up(action)
+                out = self._graphs.warm_up(lambda: env._step(action.to(self.device, torch.float32), sim_graph=False))
+                # static tensors, allocated on the caller's stream outside any graph pool
+                self._action = torch.zeros(shape, dtype=torch.float32, device=self.device)
+                self._out = _clone(out)
+                return self._outputs()
             self._action.copy_(action)
-            self._bind_persistent()
-            entry = self._graphs.get(id(env._states[0]))
-            if entry is None:
-                entry = self._capture()
-            entry[0].replay()
-        env._states = [env._states[1], env._states[0]]
+            self._graphs.replay(lambda: env._step(self._action, sim_graph=False), lambda out: _copy(self._out, out))
         return self._outputs()
-
-    # ------------------------------------------------------------------------------ internals
-    def _warm_up(self, action: torch.Tensor):
-        env, dev = self.env, self.device
-        current = torch.cuda.current_stream(dev)
-        side = torch.cuda.Stream(device=dev)
-        side.wait_stream(current)
-        with torch.cuda.stream(side), wp.ScopedStream(wp.stream_from_torch(side), sync_enter=True, sync_exit=True):
-            out = env._step(action.to(dev, torch.float32), sim_graph=False)
-        current.wait_stream(side)
-        # static tensors, allocated on the caller's stream outside any graph pool
-        self._action = torch.zeros((env.num_envs, env.act_dim), dtype=torch.float32, device=dev)
-        self._out = _clone(out)
-        self._persist = {k: getattr(env, k).clone() for k in PERSISTENT_FIELDS}
-        for k, t in self._persist.items():
-            setattr(env, k, t)
-        self._stream = side
-        self._wp_stream = wp.stream_from_torch(side)
-        self._pool = torch.cuda.graph_pool_handle()
-        return self._outputs()
-
-    def _bind_persistent(self) -> None:
-        """Make the env's counters the persistent tensors again (device copies, no host sync)."""
-        env = self.env
-        for k, t in self._persist.items():
-            cur = getattr(env, k)
-            if cur is not t:
-                t.copy_(cur)
-                setattr(env, k, t)
-
-    def _capture(self) -> tuple:
-        env = self.env
-        states = list(env._states)
-        before = {k: id(v) for k, v in vars(env).items()}
-        g = torch.cuda.CUDAGraph()
-        gc_was_on = gc.isenabled()
-        gc.disable()  # no Warp array of earlier garbage freed on the capture stream (torch.cuda.graph collects first)
-        try:
-            with torch.cuda.device(self.device), torch.cuda.graph(g, pool=self._pool, stream=self._stream):
-                with wp.ScopedStream(self._wp_stream, sync_enter=False, sync_exit=False):
-                    out = env._step(self._action, sim_graph=False)
-                extra = rebound_attributes(env, before) - STEP_REBINDS
-                if extra:  # state the replays would not carry from step to step
-                    raise RuntimeError(f"graphed step: the step rebinds env attributes {sorted(extra)} that "
-                                       f"GraphedStep does not keep (PERSISTENT_FIELDS)")
-                # outputs first: info["clip"] is the persistent clip tensor itself
-                _copy(self._out, out)
-                for k, t in self._persist.items():
-                    t.copy_(getattr(env, k))
-        except Exception as exc:
-            raise RuntimeError(f"ImitationEnvConfig.cuda_graph_step: capturing the env step as a CUDA graph failed "
-                               f"({type(exc).__name__}: {exc}); the eager step (cuda_graph_step=False) does not "
-                               f"depend on it") from exc
-        finally:
-            if gc_was_on:
-                gc.enable()
-            # the capture ran nothing: put the Python-side state back as it was
-            env._states = states
-            for k, t in self._persist.items():
-                setattr(env, k, t)
-        # the graph holds the state arrays' pointers: keep the objects alive with it
-        entry = (g, states)
-        self._graphs[id(states[0])] = entry
-        return entry
 
     def _outputs(self):
         obs, reward, terminated, truncated, info = self._out

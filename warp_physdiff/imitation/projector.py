@@ -47,6 +47,12 @@ class ProjectorConfig:
     """seed of the action noise when not deterministic"""
     residual: bool = True
     """apply the policy's residual root wrench (False zeroes it: a diagnostic, not PhysDiff's projection)"""
+    cuda_graph: bool = True
+    """on CUDA, replay each control step as one CUDA graph (deterministic or zero actions; see docs/projection_graph.md); ignored on CPU"""
+
+    def __post_init__(self) -> None:
+        if not isinstance(self.cuda_graph, bool):
+            raise ValueError(f"ProjectorConfig.cuda_graph: expected a bool, got {self.cuda_graph!r}")
 
 
 @dataclass
@@ -126,7 +132,7 @@ class PhysicsProjector:
         sim_in = [m if m.num_frames >= 2 else resample(m, SIM_FPS, 2) for m in sim_in]
         roll = track_clips(sim_in, self.policy, self.env_config, self.body, self.device,
                            deterministic=self.config.deterministic, seed=self.config.seed,
-                           residual=self.config.residual)
+                           residual=self.config.residual, cuda_graph=self.config.cuda_graph)
         motions_out, success, failed_frames, errors = [], [], [], []
         for m_in, sim_m, frames, err in zip(motions, roll.simulated, roll.failed_frames, roll.joint_error):
             if abs(m_in.fps - SIM_FPS) >= 1e-9 or m_in.num_frames != sim_m.num_frames:

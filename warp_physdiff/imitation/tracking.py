@@ -14,10 +14,11 @@ from ..body.spec import BodySpec
 from ..motion.motion import Motion
 from ..policy import ActorCritic
 from .env import ACT_DIM, NUM_JOINT_ACTIONS, ImitationEnv, ImitationEnvConfig
+from .graph_step import EnvGraphs
 from .library import MotionLibrary
 from .training import torch_device
 
-__all__ = ["SIM_FPS", "TrackingRollout", "track_clips"]
+__all__ = ["SIM_FPS", "TrackingLoop", "TrackingRollout", "track_clips"]
 
 SIM_FPS = 30.0
 """The policy's rate [Hz]: references are tracked at it."""
@@ -44,56 +45,124 @@ class TrackingRollout:
 @torch.no_grad()
 def track_clips(motions: list[Motion], policy: ActorCritic | None, env_config: ImitationEnvConfig,
                 body: BodySpec, device: str, deterministic: bool = True, seed: int = 0,
-                residual: bool = True) -> TrackingRollout:
+                residual: bool = True, cuda_graph: bool = False) -> TrackingRollout:
     """Track 30 fps references (each >= 2 frames) with ``policy`` (None: zero actions).
 
-    ``residual=False`` zeroes the policy's 6 residual-wrench components.
+    ``residual=False`` zeroes the policy's 6 residual-wrench components. ``cuda_graph``: on a
+    CUDA device, replay each control step as one CUDA graph (see :class:`TrackingLoop`).
     """
-    n = len(motions)
-    lib = MotionLibrary(motions, device=torch_device(device), offsets=body.offsets)
-    env = ImitationEnv(lib, num_envs=n, config=env_config, body=body, device=device)
-    dev = env.device
-    if policy is not None:
-        policy = policy.to(dev)
-    gen = torch.Generator(device=dev)
-    gen.manual_seed(seed)
-    clips = torch.arange(n, device=dev)
-    obs = env.reset_to(clips, torch.zeros(n, dtype=torch.int64, device=dev), lift=True)
-    lengths = lib.clip_length
-    T = int(lengths.max().item())
-    q_rec = torch.zeros(T, n, env.model.nq, device=dev)
-    fail_rec = torch.zeros(T, n, dtype=torch.bool, device=dev)
-    err_rec = torch.zeros(T, n, device=dev)
-    wrench_rec = torch.zeros(T, n, 6, device=dev)
-    q_rec[0] = env.state.torch().q
-    for t in range(1, T):
-        if policy is None:
-            action = torch.zeros(n, ACT_DIM, device=dev)
+    return TrackingLoop(motions, policy, env_config, body, device, deterministic, seed, residual, cuda_graph).run()
+
+
+class TrackingLoop:
+    """One whole-clip tracking rollout (:func:`track_clips`), step by step, on the device.
+
+    Every control step (:meth:`step`) is device work only, with no host synchronisation and no
+    host-to-device copy: observation -> policy action -> ``env._step_no_reset`` -> failure check
+    and reset onto the reference at that frame (masked, as UHC does) -> recording of the
+    simulated ``q``, failures, joint errors and root wrenches into preallocated ``(T, B, ...)``
+    device buffers at the frame index ``t``, an int64 device scalar incremented in place.
+    :meth:`run` syncs once, at the end, to build the motions.
+
+    With ``cuda_graph`` on a CUDA device and a deterministic policy (or none), the control step
+    is one CUDA graph replay (:class:`~warp_physdiff.imitation.graph_step.EnvGraphs`): the first
+    step runs eagerly as the warm-up, the two graphs (one per simulator buffer order) are
+    captured at steps 2 and 3 and replayed from then on. Sampled actions (``deterministic=False``)
+    draw from a torch generator and stay eager. On CPU ``cuda_graph`` is ignored.
+
+    Args: as :func:`track_clips`.
+    """
+
+    def __init__(self, motions: list[Motion], policy: ActorCritic | None, env_config: ImitationEnvConfig,
+                 body: BodySpec, device: str, deterministic: bool = True, seed: int = 0,
+                 residual: bool = True, cuda_graph: bool = False) -> None:
+        if not isinstance(cuda_graph, bool):
+            raise ValueError(f"cuda_graph: expected a bool, got {cuda_graph!r}")
+        self.motions = list(motions)
+        self.body = body
+        n = len(motions)
+        lib = MotionLibrary(motions, device=torch_device(device), offsets=body.offsets)
+        self.env = env = ImitationEnv(lib, num_envs=n, config=env_config, body=body, device=device)
+        dev = env.device
+        self.policy = policy.to(dev) if policy is not None else None
+        self.deterministic = deterministic
+        self.residual = residual
+        self.gen = torch.Generator(device=dev)
+        self.gen.manual_seed(seed)
+        self.clips = torch.arange(n, device=dev)
+        self.lengths = lib.clip_length
+        self.num_frames = max(m.num_frames for m in motions)
+        T = self.num_frames
+        self.q_rec = torch.zeros(T, n, env.model.nq, device=dev)
+        self.fail_rec = torch.zeros(T, n, dtype=torch.bool, device=dev)
+        self.err_rec = torch.zeros(T, n, device=dev)
+        self.wrench_rec = torch.zeros(T, n, 6, device=dev)
+        self._zero_action = torch.zeros(n, ACT_DIM, device=dev)
+        self._zero_wrench = torch.zeros(n, ACT_DIM - NUM_JOINT_ACTIONS, device=dev)
+        obs = env.reset_to(self.clips, torch.zeros(n, dtype=torch.int64, device=dev), lift=True)
+        self.obs = obs.clone()  # the observation the next step acts on, updated in place
+        self.q_rec[0] = env.state.torch().q
+        self.t = torch.ones((1,), dtype=torch.int64, device=dev)
+        """the frame the next step reaches, (1,) int64 on the device"""
+        use_graph = cuda_graph and dev.type == "cuda" and (deterministic or policy is None)
+        self.graphs = EnvGraphs(env, "ProjectorConfig.cuda_graph") if use_graph else None
+        self.steps_done = 0
+
+    def _control_step(self, sim_graph: bool) -> None:
+        env, t = self.env, self.t
+        if self.policy is None:
+            action = self._zero_action
         else:
-            action = policy.act(obs, deterministic=deterministic, generator=gen)
-        if not residual:
-            action = torch.cat([action[:, :NUM_JOINT_ACTIONS], torch.zeros_like(action[:, NUM_JOINT_ACTIONS:])], -1)
-        obs, _, terminated, _, info = env.step_no_reset(action)
-        err_rec[t] = info["joint_error"]
-        wrench_rec[t] = env._ctrl.root_wrench  # the world wrench applied over this step
-        fail = terminated & (t < lengths)
+            action = self.policy.act(self.obs, deterministic=self.deterministic, generator=self.gen)
+        if not self.residual:
+            action = torch.cat([action[:, :NUM_JOINT_ACTIONS], self._zero_wrench], -1)
+        obs, _, terminated, _, info = env._step_no_reset(action, sim_graph=sim_graph)
+        self.err_rec.index_copy_(0, t, info["joint_error"][None])
+        self.wrench_rec.index_copy_(0, t, env._ctrl.root_wrench[None])  # the world wrench applied over this step
+        fail = terminated & (t < self.lengths)
         # failed envs go back onto the reference at this frame and continue
-        env.reset_envs(fail, clips, torch.full((n,), t, device=dev), lift=True)
+        env.reset_envs(fail, self.clips, t.expand(env.num_envs), lift=True)
         obs = torch.where(fail[:, None], env.observation(), obs)
-        q_rec[t] = env.state.torch().q
-        fail_rec[t] = fail
-    q_np = q_rec.cpu().numpy().astype(np.float64)
-    fail_np = fail_rec.cpu().numpy()
-    err_np = err_rec.cpu().numpy()
-    w_np = wrench_rec.cpu().numpy().astype(np.float64)
-    out = TrackingRollout([], [], [], [])
-    for i, m in enumerate(motions):
-        L = m.num_frames
-        q = q_np[:L, i]
-        local_dfs = np.concatenate([q[:, None, 3:7], q[:, 7:].reshape(L, 23, 4)], 1)
-        out.simulated.append(Motion(SIM_FPS, q[:, :3], local_dfs[:, skeleton.SMPL_TO_DFS], body.offsets,
-                                    m.name, dict(m.meta)))
-        out.failed_frames.append(np.flatnonzero(fail_np[:L, i]))
-        out.joint_error.append(err_np[1:L, i])
-        out.residual_wrench.append(w_np[:L, i])
-    return out
+        self.q_rec.index_copy_(0, t, env.state.torch().q[None])
+        self.fail_rec.index_copy_(0, t, fail[None])
+        self.obs.copy_(obs)
+        t.add_(1)
+
+    @torch.no_grad()
+    def step(self) -> None:
+        """One control step of every env (a graph replay when graphed; see the class docstring)."""
+        if self.steps_done >= self.num_frames - 1:
+            raise ValueError(f"TrackingLoop.step: all {self.num_frames - 1} steps are done")
+        if self.graphs is None:
+            self._control_step(sim_graph=True)
+        elif not self.graphs.warm:
+            self.graphs.warm_up(lambda: self._control_step(sim_graph=False))
+        else:
+            self.graphs.replay(lambda: self._control_step(sim_graph=False), lambda out: None)
+        self.steps_done += 1
+
+    @torch.no_grad()
+    def run(self) -> TrackingRollout:
+        """Step to the last frame, then sync once and return the rollout."""
+        while self.steps_done < self.num_frames - 1:
+            self.step()
+        return self.result()
+
+    def result(self) -> TrackingRollout:
+        """The rollout so far (one host sync); frames not yet reached are zero."""
+        body = self.body
+        q_np = self.q_rec.cpu().numpy().astype(np.float64)
+        fail_np = self.fail_rec.cpu().numpy()
+        err_np = self.err_rec.cpu().numpy()
+        w_np = self.wrench_rec.cpu().numpy().astype(np.float64)
+        out = TrackingRollout([], [], [], [])
+        for i, m in enumerate(self.motions):
+            L = m.num_frames
+            q = q_np[:L, i]
+            local_dfs = np.concatenate([q[:, None, 3:7], q[:, 7:].reshape(L, 23, 4)], 1)
+            out.simulated.append(Motion(SIM_FPS, q[:, :3], local_dfs[:, skeleton.SMPL_TO_DFS], body.offsets,
+                                        m.name, dict(m.meta)))
+            out.failed_frames.append(np.flatnonzero(fail_np[:L, i]))
+            out.joint_error.append(err_np[1:L, i])
+            out.residual_wrench.append(w_np[:L, i])
+        return out

@@ -1,0 +1,95 @@
+"""The projection's control-step loop makes no host syncs (CPU), and its CUDA-graph replay
+matches the eager loop (CUDA)."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+import torch
+
+from conftest import cuda_available
+from test_imitation_env import _still, _walk
+from test_imitation_graph_step import no_host_sync
+from warp_physdiff.body.spec import default_body
+from warp_physdiff.imitation.env import ImitationEnvConfig
+from warp_physdiff.imitation.projector import PhysicsProjector, ProjectorConfig
+from warp_physdiff.imitation.tracking import TrackingLoop, track_clips
+from warp_physdiff.motion import rotations as rot
+from warp_physdiff.motion.motion import Motion
+from warp_physdiff.policy import ActorCritic
+
+pytestmark = pytest.mark.usefixtures("one_torch_thread")
+
+
+def _jump(T: int = 10) -> Motion:
+    q = np.tile(rot.quat_identity((24,)), (T, 1, 1))
+    root = np.tile([0.0, 0.0, 0.95], (T, 1))
+    root[5:, 0] += 2.0  # the reference teleports 2 m at frame 5: a failure and a reset there
+    return Motion(30.0, root, q, name="jump")
+
+
+@pytest.mark.parametrize("residual", [True, False])
+def test_the_control_step_makes_no_host_sync(monkeypatch, residual):
+    torch.manual_seed(0)
+    policy = ActorCritic(790, 75, hidden=(16,))
+    loop = TrackingLoop([_jump(), _walk(T=10), _still(T=6)], policy, ImitationEnvConfig(), default_body(), "cpu",
+                        residual=residual)
+    loop.step()  # the first step loads the Warp modules
+    with no_host_sync(monkeypatch):
+        for _ in range(8):
+            loop.step()
+    with pytest.raises(ValueError, match="all 9 steps are done"):
+        loop.step()
+    roll = loop.result()
+    assert roll.failed_frames[0][0] == 5  # the failure check and the reset ran under the guard
+    assert [m.num_frames for m in roll.simulated] == [10, 10, 6]
+    assert all(np.isfinite(m.root_pos).all() for m in roll.simulated)
+
+
+def test_zero_action_loop_makes_no_host_sync(monkeypatch):
+    loop = TrackingLoop([_jump(T=8)], None, ImitationEnvConfig(), default_body(), "cpu")
+    loop.step()
+    with no_host_sync(monkeypatch):
+        for _ in range(6):
+            loop.step()
+    assert loop.result().failed_frames[0][0] == 5
+
+
+def test_cuda_graph_is_ignored_on_cpu():
+    torch.manual_seed(1)
+    policy = ActorCritic(790, 75, hidden=(16,))
+    ins = [_jump(T=8), _walk(T=8)]
+    rolls = [track_clips(ins, policy, ImitationEnvConfig(), default_body(), "cpu", cuda_graph=g) for g in (False, True)]
+    for a, b in zip(*(r.simulated for r in rolls)):
+        assert np.array_equal(a.root_pos, b.root_pos) and np.array_equal(a.joint_quat, b.joint_quat)
+    assert TrackingLoop(ins, policy, ImitationEnvConfig(), default_body(), "cpu", cuda_graph=True).graphs is None
+    assert ProjectorConfig().cuda_graph is True
+    with pytest.raises(ValueError, match="ProjectorConfig.cuda_graph: expected a bool"):
+        ProjectorConfig(cuda_graph=1)
+    with pytest.raises(ValueError, match="cuda_graph: expected a bool"):
+        TrackingLoop(ins, None, ImitationEnvConfig(), default_body(), "cpu", cuda_graph="yes")
+
+
+@pytest.mark.cuda
+@pytest.mark.skipif(not cuda_available(), reason="needs a CUDA device")
+def test_graphed_projection_matches_the_eager_one_on_cuda():
+    import sys
+
+    from conftest import REPO
+
+    sys.path.insert(0, str(REPO / "benchmarks"))
+    from projection_graph_check import compare_projection
+
+    # 8 motions of 40 frames at 20 fps (60 control steps), a small random policy that makes the
+    # humanoid fail, so resets happen inside the graph; the graph replays the eager kernels, so
+    # the results agree bitwise in practice: tolerance 1e-5 [m, quaternion components], failure
+    # frames exactly equal
+    r = compare_projection("cuda:0", batch=8, frames=40, hidden=(64, 64))
+    print(r)
+    assert r["failed_frames_equal"] and r["failures"] > 0
+    for k in ("root_pos", "joint_quat", "joint_error"):
+        assert r[k] <= 1e-5, (k, r[k])
+    proj = PhysicsProjector(None, device="cuda:0")
+    loop = TrackingLoop([_walk(T=12)], None, proj.env_config, proj.body, "cuda:0", cuda_graph=True)
+    loop.run()
+    assert loop.graphs is not None and loop.graphs.num_graphs == 2
