@@ -93,3 +93,61 @@ def test_graphed_projection_matches_the_eager_one_on_cuda():
     loop = TrackingLoop([_walk(T=12)], None, proj.env_config, proj.body, "cuda:0", cuda_graph=True)
     loop.run()
     assert loop.graphs is not None and loop.graphs.num_graphs == 2
+
+
+def _two_observation_rollout(motions, policy, residual=True):
+    """The tracking loop as written before: ``step_no_reset``'s own observation, a second one for
+    the envs reset; returns the recorded ``q`` ``[T, B, nq]`` and failures ``[T, B]``."""
+    from warp_physdiff.imitation.env import ImitationEnv
+    from warp_physdiff.imitation.library import MotionLibrary
+
+    body = default_body()
+    n = len(motions)
+    env = ImitationEnv(MotionLibrary(motions, offsets=body.offsets), num_envs=n, body=body)
+    clips = torch.arange(n)
+    obs = env.reset_to(clips, torch.zeros(n, dtype=torch.int64), lift=True)
+    T = max(m.num_frames for m in motions)
+    q_rec, fail_rec = [env.state.torch().q.clone()], [torch.zeros(n, dtype=torch.bool)]
+    for t in range(1, T):
+        action = policy.act(obs) if policy is not None else torch.zeros(n, 75)
+        if not residual:
+            action = torch.cat([action[:, :69], torch.zeros_like(action[:, 69:])], -1)
+        obs, _, terminated, _, _ = env.step_no_reset(action)
+        fail = terminated & (t < env.library.clip_length)
+        env.reset_envs(fail, clips, torch.full((n,), t), lift=True)
+        obs = torch.where(fail[:, None], env.observation(), obs)
+        q_rec.append(env.state.torch().q.clone())
+        fail_rec.append(fail)
+    return torch.stack(q_rec), torch.stack(fail_rec)
+
+
+@pytest.mark.parametrize("residual", [True, False])
+def test_one_observation_per_step_gives_the_same_rollout(residual):
+    # the loop observes once, after the resets; bitwise the same as observing in step_no_reset
+    # and again for the envs reset (failures at the jump and, with random weights, elsewhere)
+    torch.manual_seed(2)
+    policy = ActorCritic(790, 75, hidden=(32,))
+    ins = [_jump(T=12), _walk(T=14), _still(T=7)]
+    q_ref, fail_ref = _two_observation_rollout(ins, policy, residual)
+    loop = TrackingLoop(ins, policy, ImitationEnvConfig(), default_body(), "cpu", residual=residual)
+    loop.run()
+    assert fail_ref.any() and torch.equal(loop.fail_rec, fail_ref)
+    assert torch.equal(loop.q_rec, q_ref)
+
+
+def test_step_without_observation_matches_the_step():
+    from warp_physdiff.imitation.env import ImitationEnv
+    from warp_physdiff.imitation.library import MotionLibrary
+
+    lib = MotionLibrary([_walk(T=10), _jump(T=10)])
+    envs = [ImitationEnv(lib, num_envs=2) for _ in range(2)]
+    for e in envs:
+        e.reset_to(torch.arange(2), torch.tensor([0, 4]))
+    a = 0.3 * torch.randn(2, 75, generator=torch.Generator().manual_seed(0))
+    full = envs[0]._step_no_reset(a, sim_graph=True)
+    bare = envs[1]._step_no_reset(a, sim_graph=True, observe=False)
+    assert bare[0] is None and bare[2][1] and full[2][1]  # the jump frame terminates
+    for x, y in zip(full[1:4], bare[1:4]):
+        assert torch.equal(x, y)
+    assert torch.equal(full[4]["joint_error"], bare[4]["joint_error"])
+    assert torch.equal(envs[0].state.torch().q, envs[1].state.torch().q)

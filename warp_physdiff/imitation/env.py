@@ -260,7 +260,10 @@ class ImitationEnv:
         """
         return self._step_no_reset(action, sim_graph=True)
 
-    def _step_no_reset(self, action: torch.Tensor, sim_graph: bool):
+    def _step_no_reset(self, action: torch.Tensor, sim_graph: bool, observe: bool = True):
+        """:meth:`step_no_reset`; ``observe=False`` skips the observation (``obs`` is then None and
+        ``nonfinite`` covers the simulation, reward and joint error only), for a caller that
+        observes once itself after its own resets (the projection's tracking loop)."""
         w = self.apply_action(action)
         s_in, s_out = self._states
         self.sim.step(s_in, s_out, self._control, graph=sim_graph)
@@ -275,9 +278,11 @@ class ImitationEnv:
                                          t.body_pos, ref.body_pos, t.body_quat, ref.body_quat, w, self.config.reward)
         joint_error = (t.body_pos - ref.body_pos).norm(dim=-1).mean(-1)
         bad = (t.nonfinite != 0) | ~torch.isfinite(reward) | ~torch.isfinite(joint_error)
-        obs = self.observation(s_out)
-        bad = bad | ~torch.isfinite(obs).all(-1)
-        obs = torch.where(bad[:, None], torch.zeros_like(obs), obs)
+        obs = None
+        if observe:
+            obs = self.observation(s_out)
+            bad = bad | ~torch.isfinite(obs).all(-1)
+            obs = torch.where(bad[:, None], torch.zeros_like(obs), obs)
         reward = torch.where(bad, torch.zeros_like(reward), reward)
         terminated = bad | (joint_error > self.config.termination_distance)
         at_end = self.frame >= self.library.clip_length[self.clip] - 1

@@ -64,6 +64,14 @@ class TrackingLoop:
     device buffers at the frame index ``t``, an int64 device scalar incremented in place.
     :meth:`run` syncs once, at the end, to build the motions.
 
+    The observation is computed once per step, after the resets (the env's own one in
+    ``step_no_reset`` is skipped): a reset rewrites only the envs it resets and recomputes every
+    env's body poses from the same ``q, qd`` with the same kernel, so the envs not reset observe
+    exactly what ``step_no_reset`` would have returned them (0 where the simulation is
+    non-finite). The one difference: an observation that is non-finite while the simulated
+    state, reward and joint error are all finite (a float overflow) no longer counts as a
+    failure; such an env simply goes on.
+
     With ``cuda_graph`` on a CUDA device and a deterministic policy (or none), the control step
     is one CUDA graph replay (:class:`~warp_physdiff.imitation.graph_step.EnvGraphs`): the first
     step runs eagerly as the warm-up, the two graphs (one per simulator buffer order) are
@@ -101,6 +109,7 @@ class TrackingLoop:
         self._zero_wrench = torch.zeros(n, ACT_DIM - NUM_JOINT_ACTIONS, device=dev)
         obs = env.reset_to(self.clips, torch.zeros(n, dtype=torch.int64, device=dev), lift=True)
         self.obs = obs.clone()  # the observation the next step acts on, updated in place
+        self._zero_obs = torch.zeros_like(obs)
         self.q_rec[0] = env.state.torch().q
         self.t = torch.ones((1,), dtype=torch.int64, device=dev)
         """the frame the next step reaches, (1,) int64 on the device"""
@@ -116,13 +125,16 @@ class TrackingLoop:
             action = self.policy.act(self.obs, deterministic=self.deterministic, generator=self.gen)
         if not self.residual:
             action = torch.cat([action[:, :NUM_JOINT_ACTIONS], self._zero_wrench], -1)
-        obs, _, terminated, _, info = env._step_no_reset(action, sim_graph=sim_graph)
+        # one observation per step, after the resets (see the class docstring)
+        _, _, terminated, _, info = env._step_no_reset(action, sim_graph=sim_graph, observe=False)
         self.err_rec.index_copy_(0, t, info["joint_error"][None])
         self.wrench_rec.index_copy_(0, t, env._ctrl.root_wrench[None])  # the world wrench applied over this step
         fail = terminated & (t < self.lengths)
         # failed envs go back onto the reference at this frame and continue
         env.reset_envs(fail, self.clips, t.expand(env.num_envs), lift=True)
-        obs = torch.where(fail[:, None], env.observation(), obs)
+        obs = env.observation()
+        # 0 where the simulation is non-finite and the env was not reset (past its clip's end)
+        obs = torch.where((info["nonfinite"] & ~fail)[:, None], self._zero_obs, obs)
         self.q_rec.index_copy_(0, t, env.state.torch().q[None])
         self.fail_rec.index_copy_(0, t, fail[None])
         self.obs.copy_(obs)
