@@ -13,8 +13,8 @@ The first call per batch size is a warm-up (compilation, CUDA graph capture) and
 
 ``--profile`` (per device and batch) instead runs ``--profile-steps`` control steps of the
 projection's tracking loop (:class:`~warp_physdiff.imitation.tracking.TrackingLoop`) after one
-warm-up step and prints, per control step: the wall time, the host syncs and host-to-device
-copies (tensor reads on the host: ``item``, ``cpu``, ``numpy``, ``tolist``, ``bool()``,
+warm-up step (graphed: three, the eager first step and the two captures) and prints, per
+control step: the wall time, the host syncs and host-to-device copies (tensor reads on the host: ``item``, ``cpu``, ``numpy``, ``tolist``, ``bool()``,
 ``int()``, ``float()``, index use, ``nonzero``, boolean-mask indexing; ``torch.tensor`` and
 ``torch.as_tensor`` of host data), the torch operator calls and the Warp kernel launches (each
 measured over its own run of ``--profile-steps`` steps, after the timed one), and the Python
@@ -115,14 +115,16 @@ def profile_loop(proj: PhysicsProjector, motions, steps: int) -> None:
     loop = TrackingLoop(sim_in, proj.policy, proj.env_config, proj.body, proj.device,
                         deterministic=proj.config.deterministic, residual=proj.config.residual,
                         cuda_graph=proj.config.cuda_graph)
-    steps = min(steps, (loop.num_frames - 2) // 3)
+    warm = 3 if loop.graphs is not None else 1  # graphed: the eager first step and the two captures
+    steps = min(steps, (loop.num_frames - 1 - warm) // 3)
     cuda = loop.env.device.type == "cuda"
 
     def sync() -> None:
         if cuda:
             torch.cuda.synchronize()
 
-    loop.step()  # warm-up: module loading (and, graphed, the eager first step)
+    for _ in range(warm):  # module loading (graphed: the eager first step, the two captures)
+        loop.step()
     sync()
     t0 = time.perf_counter()
     for _ in range(steps):
@@ -145,7 +147,7 @@ def profile_loop(proj: PhysicsProjector, motions, steps: int) -> None:
     print(f"  {steps} control steps: {1e3 * dt / steps:.2f} ms per step")
     print(f"  host syncs / host-to-device copies per step: {sum(syncs.values()) / steps:g} {dict(syncs) or ''}")
     print(f"  torch operator calls per step (aten, nested included): {sum(e.count for e in ops) / steps:g}; "
-          f"Warp launches per step (outside the simulator's own substep graph): {sum(launches.values()) / steps:g}")
+          f"Warp launches per step (on CUDA the simulator's substeps are one graph): {sum(launches.values()) / steps:g}")
     s = io.StringIO()
     pstats.Stats(pr, stream=s).sort_stats("tottime").print_stats(12)
     lines = [ln for ln in s.getvalue().splitlines() if ln.strip()]
