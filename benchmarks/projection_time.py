@@ -14,11 +14,12 @@ The first call per batch size is a warm-up (compilation, CUDA graph capture) and
 ``--profile`` (per device and batch) instead runs ``--profile-steps`` control steps of the
 projection's tracking loop (:class:`~warp_physdiff.imitation.tracking.TrackingLoop`) after one
 warm-up step (graphed: three, the eager first step and the two captures) and prints, per
-control step: the wall time, the host syncs and host-to-device copies (tensor reads on the host: ``item``, ``cpu``, ``numpy``, ``tolist``, ``bool()``,
-``int()``, ``float()``, index use, ``nonzero``, boolean-mask indexing; ``torch.tensor`` and
-``torch.as_tensor`` of host data), the torch operator calls and the Warp kernel launches (each
-measured over its own run of ``--profile-steps`` steps, after the timed one), and the Python
-functions with the most own time (cProfile, a third run).
+control step: the wall time, the host syncs and host-to-device copies (tensor reads on the host:
+``item``, ``cpu``, ``numpy``, ``tolist``, ``bool()``, ``int()``, ``float()``, index use,
+``nonzero``, boolean-mask indexing; ``torch.tensor`` and ``torch.as_tensor`` of host data), the
+torch operator calls and the Warp kernel launches (each measured over its own run of
+``--profile-steps`` steps, after the timed one), and the Python functions with the most own
+time (cProfile, a third run).
 """
 
 from __future__ import annotations
