@@ -13,6 +13,11 @@ positions are recomputed on them). The result's motions are the simulated ones (
 rotations on the simulated body's skeleton, SMPL order); each also carries ``meta["physics_success"]`` (no failure) and
 ``meta["physics_failed_frames"]`` (frames, at the input's fps, where it was reset).
 
+On CUDA each control step (observation, policy mean, env step, failure check and reset,
+recording) is one CUDA graph replay (``ProjectorConfig.cuda_graph``, on by default;
+:class:`~warp_physdiff.imitation.tracking.TrackingLoop`, ``docs/projection_graph.md``); the loop
+makes no host sync until the end of each batch.
+
 Without a policy (``policy=None``) the projector tracks with zero actions: PD targets on the
 reference, no residual wrench -- a baseline for tests and comparisons, not PhysDiff's projection.
 """
