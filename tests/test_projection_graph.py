@@ -35,6 +35,8 @@ def test_the_control_step_makes_no_host_sync(monkeypatch, residual):
     loop = TrackingLoop([_jump(), _walk(T=10), _still(T=6)], policy, ImitationEnvConfig(), default_body(), "cpu",
                         residual=residual)
     loop.step()  # the first step loads the Warp modules
+    with pytest.raises(ValueError, match="expected all 9 steps done"):
+        loop.result()
     with no_host_sync(monkeypatch):
         for _ in range(8):
             loop.step()

@@ -161,7 +161,10 @@ class TrackingLoop:
         return self.result()
 
     def result(self) -> TrackingRollout:
-        """The rollout so far (one host sync); frames not yet reached are zero."""
+        """The rollout, once every step is done (one host sync)."""
+        if self.steps_done < self.num_frames - 1:
+            raise ValueError(f"TrackingLoop.result: expected all {self.num_frames - 1} steps done (run()), "
+                             f"got {self.steps_done}")
         body = self.body
         q_np = self.q_rec.cpu().numpy().astype(np.float64)
         fail_np = self.fail_rec.cpu().numpy()
