@@ -15,10 +15,11 @@ mean; random weights make the humanoid fail often, so the failure check and the 
 reference run inside the graph too. Each mode is warmed up once (Warp module loading, torch
 lazy init; the graphed projection captures its two graphs on every call, inside the timing),
 then timed over ``--repeats`` calls, synchronising the device before reading the clock. It
-prints the seconds per projection of both modes, the speed-up, and the largest differences of
-the simulated root positions and joint rotations [m, quaternion components] and of the joint
-errors [m], and whether the failure frames are equal. Exit code 1 when a difference exceeds
-``--tolerance`` or the failure frames differ; 2 without CUDA. ``--device cpu`` runs the
+prints the seconds per projection of both modes, the speed-up, the host-side setup inside each
+projection (reference library, env and first reset, timed once more on its own), the largest
+differences of the simulated root positions and joint rotations [m, quaternion components] and
+of the joint errors [m], and whether the failure frames are equal. Exit code 1 when a difference
+exceeds ``--tolerance`` or the failure frames differ; 2 without CUDA. ``--device cpu`` runs the
 comparison where the option is ignored (a dry run of this script).
 """
 
@@ -40,6 +41,7 @@ from env_throughput import synthetic_motions  # noqa: E402
 
 from warp_physdiff.imitation.observation import observation_dim  # noqa: E402
 from warp_physdiff.imitation.projector import PhysicsProjector, ProjectorConfig  # noqa: E402
+from warp_physdiff.imitation.tracking import SIM_FPS, TrackingLoop  # noqa: E402
 from warp_physdiff.motion.motion import Motion  # noqa: E402
 from warp_physdiff.motion.ops import resample  # noqa: E402
 from warp_physdiff.policy import ActorCritic  # noqa: E402
@@ -74,6 +76,14 @@ def compare_projection(device: str, batch: int, frames: int, fps: float = 20.0, 
         _sync(device)
         out["graph_s" if graph else "eager_s"] = (time.perf_counter() - t0) / repeats
         results[graph] = res
+    # the host-side setup inside every projection (reference library, env, first reset), the
+    # same in both modes
+    sim_in = [resample(m, SIM_FPS) for m in motions]
+    _sync(device)
+    t0 = time.perf_counter()
+    TrackingLoop(sim_in, policy, proj.env_config, proj.body, device)
+    _sync(device)
+    out["setup_s"] = time.perf_counter() - t0
     e, g = results[False], results[True]
     out["root_pos"] = max(float(np.abs(a.root_pos - b.root_pos).max()) for a, b in zip(e.motions, g.motions))
     out["joint_quat"] = max(float(np.abs(a.joint_quat - b.joint_quat).max()) for a, b in zip(e.motions, g.motions))
@@ -107,7 +117,8 @@ def main() -> int:
             good = r["failed_frames_equal"] and max(r["root_pos"], r["joint_quat"], r["joint_error"]) <= a.tolerance
             ok &= good
             print(f"{a.device} batch {b:4d}  {frames} frames at {a.fps:g} fps ({sec:g} s): eager {r['eager_s']:.3f} s, "
-                  f"graph {r['graph_s']:.3f} s per projection (x{r['speedup']:.1f}); max |diff| root_pos "
+                  f"graph {r['graph_s']:.3f} s per projection (x{r['speedup']:.1f}; host setup {r['setup_s']:.3f} s of each); "
+                  f"max |diff| root_pos "
                   f"{r['root_pos']:.3g}, joint_quat {r['joint_quat']:.3g}, joint_error {r['joint_error']:.3g}; "
                   f"failures {r['failures']}, failure frames equal: {r['failed_frames_equal']}"
                   f"{'' if good else '  MISMATCH'}", flush=True)
