@@ -37,6 +37,7 @@ from pathlib import Path
 
 import torch
 import warp as wp
+from torch.utils._python_dispatch import TorchDispatchMode
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))  # env_throughput, also under python -P
 
@@ -95,6 +96,24 @@ def counting_host_syncs(counts: Counter):
         torch.tensor, torch.as_tensor = tensor, as_tensor
 
 
+_VIEW_OPS = frozenset({"view", "_unsafe_view", "reshape", "expand", "select", "slice", "unsqueeze", "squeeze", "t",
+                       "transpose", "alias", "unbind", "split", "as_strided", "permute", "detach", "lift_fresh"})
+"""Operators that make views (no kernel launch)."""
+
+
+class CountingOps(TorchDispatchMode):
+    """Count the aten operators dispatched inside (by name, overloads merged); a replayed CUDA
+    graph dispatches none."""
+
+    def __init__(self, counts: Counter) -> None:
+        super().__init__()
+        self.counts = counts
+
+    def __torch_dispatch__(self, func, types, args=(), kwargs=None):
+        self.counts[func.__name__.split(".")[0]] += 1
+        return func(*args, **(kwargs or {}))
+
+
 @contextmanager
 def counting_warp_launches(counts: Counter):
     """Count ``wp.launch`` calls (by kernel) made inside."""
@@ -133,13 +152,12 @@ def profile_loop(proj: PhysicsProjector, motions, steps: int) -> None:
         loop.step()
     sync()
     dt = time.perf_counter() - t0
-    syncs, launches = Counter(), Counter()
-    with torch.profiler.profile(activities=[torch.profiler.ProfilerActivity.CPU]) as prof, \
-            counting_host_syncs(syncs), counting_warp_launches(launches):
+    syncs, launches, ops = Counter(), Counter(), Counter()
+    with CountingOps(ops), counting_host_syncs(syncs), counting_warp_launches(launches):
         for _ in range(steps):
             loop.step()
     sync()
-    ops = [e for e in prof.key_averages() if e.key.startswith("aten::")]
+    views = sum(v for k, v in ops.items() if k in _VIEW_OPS)
     pr = cProfile.Profile()
     pr.enable()
     for _ in range(steps):
@@ -148,8 +166,11 @@ def profile_loop(proj: PhysicsProjector, motions, steps: int) -> None:
     pr.disable()
     print(f"  {steps} control steps: {1e3 * dt / steps:.2f} ms per step")
     print(f"  host syncs / host-to-device copies per step: {sum(syncs.values()) / steps:g} {dict(syncs) or ''}")
-    print(f"  torch operator calls per step (aten, nested included): {sum(e.count for e in ops) / steps:g}; "
-          f"Warp launches per step (on CUDA the simulator's substeps are one graph): {sum(launches.values()) / steps:g}")
+    print(f"  torch operator calls per step (aten, at the dispatch level): {sum(ops.values()) / steps:g}, of which "
+          f"views (no kernel) {views / steps:g}; Warp launches per step (on CUDA the simulator's substeps are "
+          f"one graph): {sum(launches.values()) / steps:g}")
+    print(f"  most frequent operators per step: "
+          f"{', '.join(f'{k} {v / steps:g}' for k, v in ops.most_common(8))}")
     s = io.StringIO()
     pstats.Stats(pr, stream=s).sort_stats("tottime").print_stats(12)
     lines = [ln for ln in s.getvalue().splitlines() if ln.strip()]
