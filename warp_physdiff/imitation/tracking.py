@@ -61,7 +61,7 @@ class TrackingLoop:
     host-to-device copy: observation -> policy action -> ``env._step_no_reset`` -> failure check
     and reset onto the reference at that frame (masked, as UHC does) -> recording of the
     simulated ``q``, failures, joint errors and root wrenches into preallocated ``(T, B, ...)``
-    device buffers at the frame index ``t``, an int64 device scalar incremented in place.
+    device buffers at the frame index ``t``, a (1,) int64 device tensor incremented in place.
     :meth:`run` syncs once, at the end, to build the motions.
 
     The observation is computed once per step, after the resets (the env's own one in
