@@ -13,13 +13,15 @@ kernel and torch op) and ``cuda_graph=True`` (one CUDA graph replay per control 
 policy is the paper-size network (1024-1024-512) with seeded random weights, acting with its
 mean; random weights make the humanoid fail often, so the failure check and the resets onto the
 reference run inside the graph too. Each mode is warmed up once (Warp module loading, torch
-lazy init; the graphed projection captures its two graphs on every call, inside the timing),
-then timed over ``--repeats`` calls, synchronising the device before reading the clock. It
-prints the seconds per projection of both modes, the speed-up, the host-side setup inside each
-projection (reference library, env and first reset, timed once more on its own), the largest
+lazy init; the graphed projector captures its two graphs there and keeps its loop, which the
+timed calls restart on the same lengths, as PhysDiff's repeated projections do), then timed
+over ``--repeats`` calls, synchronising the device before reading the clock. It prints the
+seconds per projection of both modes, the speed-up, the host-side setup inside each projection
+(a new loop's reference library, env and first reset, timed once more on its own), the largest
 differences of the simulated root positions and joint rotations [m, quaternion components] and
-of the joint errors [m], and whether the failure frames are equal. Exit code 1 when a difference
-exceeds ``--tolerance`` or the failure frames differ; 2 without CUDA. ``--device cpu`` runs the
+of the joint errors [m] (over the warm-up call, with its captures, and the last timed call, a
+restart), and whether the failure frames are equal. Exit code 1 when a difference exceeds
+``--tolerance`` or the failure frames differ; 2 without CUDA. ``--device cpu`` runs the
 comparison where the option is ignored (a dry run of this script).
 """
 
@@ -68,14 +70,14 @@ def compare_projection(device: str, batch: int, frames: int, fps: float = 20.0, 
     results = {}
     for graph in (False, True):
         proj = PhysicsProjector(policy, device=device, config=ProjectorConfig(cuda_graph=graph))
-        proj.project_with_info(motions)  # warm-up
+        first = proj.project_with_info(motions)  # warm-up (graphed: the captures)
         _sync(device)
         t0 = time.perf_counter()
         for _ in range(repeats):
             res = proj.project_with_info(motions)
         _sync(device)
         out["graph_s" if graph else "eager_s"] = (time.perf_counter() - t0) / repeats
-        results[graph] = res
+        results[graph] = (first, res)
     # the host-side setup inside every projection (reference library, env, first reset), the
     # same in both modes
     sim_in = [resample(m, SIM_FPS) for m in motions]
@@ -84,12 +86,14 @@ def compare_projection(device: str, batch: int, frames: int, fps: float = 20.0, 
     TrackingLoop(sim_in, policy, proj.env_config, proj.body, device)
     _sync(device)
     out["setup_s"] = time.perf_counter() - t0
-    e, g = results[False], results[True]
-    out["root_pos"] = max(float(np.abs(a.root_pos - b.root_pos).max()) for a, b in zip(e.motions, g.motions))
-    out["joint_quat"] = max(float(np.abs(a.joint_quat - b.joint_quat).max()) for a, b in zip(e.motions, g.motions))
-    out["joint_error"] = float(np.abs(e.joint_error - g.joint_error).max())
-    out["failed_frames_equal"] = e.failed_frames == g.failed_frames
-    out["failures"] = int(sum(len(f) for f in e.failed_frames))
+    pairs = list(zip(results[False], results[True]))  # (eager, graphed): warm-up call, last timed call
+    out["root_pos"] = max(float(np.abs(a.root_pos - b.root_pos).max())
+                          for e, g in pairs for a, b in zip(e.motions, g.motions))
+    out["joint_quat"] = max(float(np.abs(a.joint_quat - b.joint_quat).max())
+                            for e, g in pairs for a, b in zip(e.motions, g.motions))
+    out["joint_error"] = max(float(np.abs(e.joint_error - g.joint_error).max()) for e, g in pairs)
+    out["failed_frames_equal"] = all(e.failed_frames == g.failed_frames for e, g in pairs)
+    out["failures"] = int(sum(len(f) for f in pairs[-1][0].failed_frames))
     out["speedup"] = out["eager_s"] / out["graph_s"]
     return out
 

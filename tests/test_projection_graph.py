@@ -91,10 +91,20 @@ def test_graphed_projection_matches_the_eager_one_on_cuda():
     assert r["failed_frames_equal"] and r["failures"] > 0
     for k in ("root_pos", "joint_quat", "joint_error"):
         assert r[k] <= 1e-5, (k, r[k])
-    proj = PhysicsProjector(None, device="cuda:0")
-    loop = TrackingLoop([_walk(T=12)], None, proj.env_config, proj.body, "cuda:0", cuda_graph=True)
-    loop.run()
-    assert loop.graphs is not None and loop.graphs.num_graphs == 2
+    # zero actions are graphed too; the projector keeps its loop for the next batch of the same
+    # lengths (no new capture) and still agrees with the eager projection
+    graphed = PhysicsProjector(None, device="cuda:0")
+    eager = PhysicsProjector(None, device="cuda:0", config=ProjectorConfig(cuda_graph=False))
+    graphed.project([_walk(T=12), _jump(T=12)])
+    loop = graphed._loop
+    assert loop is not None and loop.graphs.num_graphs == 2
+    second = [_jump(T=12), _walk(T=12)]
+    g, e = graphed.project_with_info(second), eager.project_with_info(second)
+    assert graphed._loop is loop and loop.graphs.num_graphs == 2 and eager._loop is None
+    assert g.failed_frames == e.failed_frames and g.failed_frames[0][:1] == [5]
+    for a, b in zip(g.motions, e.motions):
+        assert np.abs(a.root_pos - b.root_pos).max() <= 1e-5
+        assert np.abs(a.joint_quat - b.joint_quat).max() <= 1e-5
 
 
 def _two_observation_rollout(motions, policy, residual=True):
@@ -171,3 +181,24 @@ def test_the_control_step_rebinds_only_what_the_graphs_keep():
         assert rebound_attributes(loop.env, env_before) <= STEP_REBINDS
         assert {k for k, i in loop_before.items() if id(getattr(loop, k)) != i} == set()
     assert bool(loop.fail_rec[5, 0])
+
+
+def test_a_restarted_loop_tracks_like_a_new_one():
+    # the projector keeps its graphed loop and restarts it on the next batch of the same
+    # lengths: the reference data is copied in place; the rollout must be the one a new loop gives
+    torch.manual_seed(3)
+    policy = ActorCritic(790, 75, hidden=(16,))
+    first = [_jump(T=10), _walk(T=12)]
+    second = [_walk(T=10), _jump(T=12)]
+    loop = TrackingLoop(first, policy, ImitationEnvConfig(), default_body(), "cpu")
+    loop.run()
+    assert loop.lengths_match(second) and not loop.lengths_match(second[::-1])
+    loop.restart(second)
+    restarted = loop.run()
+    fresh = TrackingLoop(second, policy, ImitationEnvConfig(), default_body(), "cpu").run()
+    for a, b in zip(restarted.simulated, fresh.simulated):
+        assert np.array_equal(a.root_pos, b.root_pos) and np.array_equal(a.joint_quat, b.joint_quat)
+    assert [list(f) for f in restarted.failed_frames] == [list(f) for f in fresh.failed_frames]
+    assert list(fresh.failed_frames[1])[:1] == [5]  # the jump failed and was reset in both
+    with pytest.raises(ValueError, match="expected 2 motions of lengths"):
+        loop.restart(second[:1])

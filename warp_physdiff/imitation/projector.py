@@ -16,7 +16,9 @@ rotations on the simulated body's skeleton, SMPL order); each also carries ``met
 On CUDA each control step (observation, policy mean, env step, failure check and reset,
 recording) is one CUDA graph replay (``ProjectorConfig.cuda_graph``, on by default;
 :class:`~warp_physdiff.imitation.tracking.TrackingLoop`, ``docs/projection_graph.md``); the loop
-makes no host sync until the end of each batch.
+makes no host sync until the end of each batch. The last batch's loop (env, buffers, graphs)
+is kept and restarted on the next batch of the same motion lengths, so PhysDiff's repeated
+projections of one batch capture their graphs once.
 
 Without a policy (``policy=None``) the projector tracks with zero actions: PD targets on the
 reference, no residual wrench -- a baseline for tests and comparisons, not PhysDiff's projection.
@@ -36,7 +38,8 @@ from ..motion.ops import resample
 from ..policy import ActorCritic
 from .env import ACT_DIM, ImitationEnvConfig
 from .export import SHIPPED_POLICY, load_policy
-from .tracking import SIM_FPS, track_clips
+from .tracking import SIM_FPS, TrackingLoop, track_clips
+from .training import torch_device
 
 __all__ = ["ProjectorConfig", "ProjectionResult", "PhysicsProjector"]
 
@@ -102,6 +105,8 @@ class PhysicsProjector:
                 env_config = loaded_cfg
         self.env_config = env_config or ImitationEnvConfig()
         self.policy = policy
+        self._loop: TrackingLoop | None = None
+        """the last graphed batch's tracking loop (CUDA), restarted on batches of the same lengths"""
         if policy is not None:
             if not isinstance(policy, ActorCritic):
                 raise ValueError(f"policy: expected an ActorCritic, a checkpoint folder or None, got {type(policy).__name__}")
@@ -130,14 +135,30 @@ class PhysicsProjector:
             errors.append(r.joint_error)
         return ProjectionResult(out, np.concatenate(success), failed, np.concatenate(errors))
 
+    def _rollout(self, sim_in: list[Motion]):
+        """The tracking rollout of 30 fps motions. Graphed (CUDA): the last batch's loop (env,
+        buffers, captured graphs) is kept and restarted on a batch of the same lengths."""
+        cfg = self.config
+        loop = self._loop
+        if loop is not None and loop.lengths_match(sim_in):
+            loop.restart(sim_in)
+            return loop.run()
+        if not (cfg.cuda_graph and torch_device(self.device).type == "cuda"):
+            return track_clips(sim_in, self.policy, self.env_config, self.body, self.device,
+                               deterministic=cfg.deterministic, seed=cfg.seed, residual=cfg.residual)
+        self._loop = None  # free the last batch's env before making the new one
+        loop = TrackingLoop(sim_in, self.policy, self.env_config, self.body, self.device, cfg.deterministic,
+                            cfg.seed, cfg.residual, cuda_graph=True)
+        if loop.graphs is not None:
+            self._loop = loop
+        return loop.run()
+
     @torch.no_grad()
     def _project_batch(self, motions: list[Motion]) -> ProjectionResult:
         sim_in = [m if abs(m.fps - SIM_FPS) < 1e-9 else resample(m, SIM_FPS) for m in motions]
         # a 1-frame motion is simulated for one step (the library needs 2 frames)
         sim_in = [m if m.num_frames >= 2 else resample(m, SIM_FPS, 2) for m in sim_in]
-        roll = track_clips(sim_in, self.policy, self.env_config, self.body, self.device,
-                           deterministic=self.config.deterministic, seed=self.config.seed,
-                           residual=self.config.residual, cuda_graph=self.config.cuda_graph)
+        roll = self._rollout(sim_in)
         motions_out, success, failed_frames, errors = [], [], [], []
         for m_in, sim_m, frames, err in zip(motions, roll.simulated, roll.failed_frames, roll.joint_error):
             if abs(m_in.fps - SIM_FPS) >= 1e-9 or m_in.num_frames != sim_m.num_frames:

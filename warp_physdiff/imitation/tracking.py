@@ -4,7 +4,7 @@ onto the reference at the frame where they failed (as UHC does) and continuing."
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, fields
 
 import numpy as np
 import torch
@@ -15,7 +15,7 @@ from ..motion.motion import Motion
 from ..policy import ActorCritic
 from .env import ACT_DIM, NUM_JOINT_ACTIONS, ImitationEnv, ImitationEnvConfig
 from .graph_step import EnvGraphs
-from .library import MotionLibrary
+from .library import MotionLibrary, ReferenceFrames
 from .training import torch_device
 
 __all__ = ["SIM_FPS", "TrackingLoop", "TrackingRollout", "track_clips"]
@@ -76,7 +76,8 @@ class TrackingLoop:
     is one CUDA graph replay (:class:`~warp_physdiff.imitation.graph_step.EnvGraphs`): the first
     step runs eagerly as the warm-up, the two graphs (one per simulator buffer order) are
     captured at steps 2 and 3 and replayed from then on. Sampled actions (``deterministic=False``)
-    draw from a torch generator and stay eager. On CPU ``cuda_graph`` is ignored.
+    draw from a torch generator and stay eager. On CPU ``cuda_graph`` is ignored. :meth:`restart`
+    runs the loop again on motions of the same lengths, with its env, buffers and graphs.
 
     Args: as :func:`track_clips`.
     """
@@ -95,8 +96,8 @@ class TrackingLoop:
         self.policy = policy.to(dev) if policy is not None else None
         self.deterministic = deterministic
         self.residual = residual
+        self.seed = seed
         self.gen = torch.Generator(device=dev)
-        self.gen.manual_seed(seed)
         self.clips = torch.arange(n, device=dev)
         self.lengths = lib.clip_length
         self.num_frames = max(m.num_frames for m in motions)
@@ -107,15 +108,48 @@ class TrackingLoop:
         self.wrench_rec = torch.zeros(T, n, 6, device=dev)
         self._zero_action = torch.zeros(n, ACT_DIM, device=dev)
         self._zero_wrench = torch.zeros(n, ACT_DIM - NUM_JOINT_ACTIONS, device=dev)
-        obs = env.reset_to(self.clips, torch.zeros(n, dtype=torch.int64, device=dev), lift=True)
-        self.obs = obs.clone()  # the observation the next step acts on, updated in place
-        self._zero_obs = torch.zeros_like(obs)
-        self.q_rec[0] = env.state.torch().q
+        self._start_frames = torch.zeros(n, dtype=torch.int64, device=dev)
+        self.obs = torch.zeros(n, env.obs_dim, device=dev)
+        """the observation the next step acts on, updated in place"""
+        self._zero_obs = torch.zeros_like(self.obs)
         self.t = torch.ones((1,), dtype=torch.int64, device=dev)
         """the frame the next step reaches, (1,) int64 on the device"""
         use_graph = cuda_graph and dev.type == "cuda" and (deterministic or policy is None)
         self.graphs = EnvGraphs(env, "ProjectorConfig.cuda_graph") if use_graph else None
+        self._start()
+
+    def _start(self) -> None:
+        """Every env on its clip's first frame (lifted), the records and ``t`` reset (device work)."""
+        env = self.env
+        self.gen.manual_seed(self.seed)
+        for buf in (self.q_rec, self.fail_rec, self.err_rec, self.wrench_rec):
+            buf.zero_()
+        self.obs.copy_(env.reset_to(self.clips, self._start_frames, lift=True))
+        self.q_rec[0] = env.state.torch().q
+        self.t.fill_(1)
         self.steps_done = 0
+
+    def lengths_match(self, motions: list[Motion]) -> bool:
+        """Whether ``motions`` have this loop's number of clips and their lengths (see :meth:`restart`)."""
+        return [m.num_frames for m in motions] == [m.num_frames for m in self.motions]
+
+    @torch.no_grad()
+    def restart(self, motions: list[Motion]) -> None:
+        """A new rollout of ``motions`` (as many as before, each with the same length and fps) on
+        this loop's env, buffers and graphs: their reference data is copied into the library's
+        tensors in place, so captured graphs stay valid and are replayed without a new capture."""
+        if not self.lengths_match(motions):
+            raise ValueError(f"motions: expected {len(self.motions)} motions of lengths "
+                             f"{[m.num_frames for m in self.motions]}, got {[m.num_frames for m in motions]}")
+        lib = self.env.library
+        new = MotionLibrary(motions, device=lib.device, offsets=self.body.offsets)
+        if new.fps != lib.fps:
+            raise ValueError(f"motions: expected {lib.fps} fps, got {new.fps}")
+        for f in fields(ReferenceFrames):
+            getattr(lib.data, f.name).copy_(getattr(new.data, f.name))
+        lib.names = new.names
+        self.motions = list(motions)
+        self._start()
 
     def _control_step(self, sim_graph: bool) -> None:
         env, t = self.env, self.t
