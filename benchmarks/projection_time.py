@@ -9,8 +9,8 @@ Usage::
 
 The policy is the paper-size network with random weights (timing does not depend on training);
 motions are synthetic strides of ``--frames`` frames at ``--fps`` (resampled to 30 fps inside).
-The first call per batch size is a warm-up (compilation) and is not timed; the graphed loop (on CUDA)
-captures its two graphs inside every call, timed ones included.
+The first call per batch size is a warm-up (compilation; on CUDA the graph captures) and is not
+timed; the timed call restarts the projector's kept loop (same lengths: no new capture).
 
 ``--profile`` (per device and batch) instead runs ``--profile-steps`` control steps of the
 projection's tracking loop (:class:`~warp_physdiff.imitation.tracking.TrackingLoop`) after one
