@@ -17,7 +17,7 @@ import time
 import torch
 
 from warp_physdiff.diffusion.pipeline import MotionGenerator
-from warp_physdiff.imitation.projector import PhysicsProjector
+from warp_physdiff.imitation.projector import PhysicsProjector, ProjectorConfig
 from warp_physdiff.physdiff import PhysDiffConfig, PhysDiffSampler
 
 
@@ -31,9 +31,12 @@ def main() -> None:
     p.add_argument("--schedule", default="end4", help="PhysDiff's schedule")
     p.add_argument("--repeats", type=int, default=1, help="timed calls per cell (the mean is reported)")
     p.add_argument("--quick", action="store_true", help="batches 1,16 at 50 steps and batch 1 at 1000 steps")
+    p.add_argument("--projector-cuda-graph", action="store_true",
+                   help="replay each projection control step as one CUDA graph (ProjectorConfig.cuda_graph)")
     args = p.parse_args()
     gen = MotionGenerator.from_checkpoint(args.weights or None, device=args.device)
-    proj = PhysicsProjector(device="cuda:0" if args.device == "cuda" else args.device)
+    proj = PhysicsProjector(device="cuda:0" if args.device == "cuda" else args.device,
+                            config=ProjectorConfig(cuda_graph=args.projector_cuda_graph))
     action = gen.bundle.actions[0] if gen.model.config.num_actions else None
     text = None if action else "a person walks forward"
     cells = [(b, s) for s in map(int, args.steps.split(",")) for b in map(int, args.batches.split(","))]
@@ -54,7 +57,7 @@ def main() -> None:
 
     run(1, 2, "end1")  # warm-up
     print(f"{args.seconds:g} s motions, {'action ' + action if action else 'text'}; device {args.device}; "
-          f"torch threads {torch.get_num_threads()}\n")
+          f"torch threads {torch.get_num_threads()}; projector cuda_graph={proj.config.cuda_graph}\n")
     print(f"| batch | steps | kinematic [s] | PhysDiff {args.schedule} [s] | ratio | projection share |\n"
           "|---:|---:|---:|---:|---:|---:|")
     for b, st in cells:

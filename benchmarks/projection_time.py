@@ -197,7 +197,7 @@ def main() -> None:
     torch.manual_seed(0)
     policy = ActorCritic(observation_dim(1), 75)
     base = [resample_motion(m, a.fps) for m in synthetic_motions(8, T=int(a.frames * 30 / a.fps) + 1)]
-    config = ProjectorConfig(cuda_graph=not a.no_cuda_graph)
+    config = ProjectorConfig(cuda_graph=not a.no_cuda_graph)  # this benchmark graphs by default
     for dev in devices:
         proj = PhysicsProjector(policy, device=dev, config=config)
         for b in a.batch:

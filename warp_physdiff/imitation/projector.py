@@ -14,7 +14,7 @@ rotations on the simulated body's skeleton, SMPL order); each also carries ``met
 ``meta["physics_failed_frames"]`` (frames, at the input's fps, where it was reset).
 
 On CUDA each control step (observation, policy mean, env step, failure check and reset,
-recording) is one CUDA graph replay (``ProjectorConfig.cuda_graph``, on by default;
+recording) is one CUDA graph replay (``ProjectorConfig.cuda_graph``, off by default until checked on a GPU;
 :class:`~warp_physdiff.imitation.tracking.TrackingLoop`, ``docs/projection_graph.md``); the loop
 makes no host sync until the end of each batch. The last batch's loop (env, buffers, graphs)
 is kept and restarted on the next batch of the same motion lengths, so PhysDiff's repeated
@@ -55,8 +55,10 @@ class ProjectorConfig:
     """seed of the action noise when not deterministic"""
     residual: bool = True
     """apply the policy's residual root wrench (False zeroes it: a diagnostic, not PhysDiff's projection)"""
-    cuda_graph: bool = True
-    """on CUDA, replay each control step as one CUDA graph (deterministic or zero actions; see docs/projection_graph.md); ignored on CPU"""
+    cuda_graph: bool = False
+    """on CUDA, replay each control step as one CUDA graph (deterministic or zero actions; see
+    docs/projection_graph.md); ignored on CPU. Off by default until checked on a GPU
+    (``benchmarks/projection_graph_check.py``)"""
 
     def __post_init__(self) -> None:
         if not isinstance(self.cuda_graph, bool):
