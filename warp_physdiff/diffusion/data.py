@@ -29,8 +29,8 @@ import torch
 from ..fileio import atomic_path
 from .denoiser import Condition, lengths_to_mask
 
-__all__ = ["FeatureCorpus", "load_corpus", "embed_captions", "pack_corpus", "WindowBatcher", "TEXT_EMB_FILE",
-           "TEXT_INDEX_FILE"]
+__all__ = ["FeatureCorpus", "load_corpus", "embed_captions", "pack_corpus", "WindowBatcher", "synthetic_corpus",
+           "TEXT_EMB_FILE", "TEXT_INDEX_FILE"]
 
 TEXT_EMB_FILE = "text_emb.npy"
 TEXT_INDEX_FILE = "text_emb.json"
@@ -347,3 +347,31 @@ class WindowBatcher:
             cond.text_emb = self.text_emb[self.caption_table[clip, pick]]
             cond.text_mask = n > 0
         return x0, mask, cond
+
+
+def synthetic_corpus(num_clips: int = 64, frames: tuple[int, int] = (40, 300), dim: int = 263,
+                     text_dim: int = 384, num_actions: int = 40, seed: int = 0) -> FeatureCorpus:
+    """A :class:`FeatureCorpus` of random (standard normal) features, for speed measurements and tests.
+
+    Args:
+        num_clips: clips in the split.
+        frames: (shortest, longest) clip length in frames, drawn uniformly.
+        dim: features per frame.
+        text_dim: size of the random unit caption embeddings (one caption per clip).
+        num_actions: number of action labels, drawn uniformly per clip.
+        seed: numpy seed.
+
+    The numbers carry no motion: use it where only shapes and lengths matter.
+    """
+    if num_clips < 1 or not (1 <= frames[0] <= frames[1]) or dim < 1 or text_dim < 1 or num_actions < 1:
+        raise ValueError(f"synthetic_corpus: expected positive sizes and 1 <= frames[0] <= frames[1], got "
+                         f"num_clips={num_clips}, frames={frames}, dim={dim}, text_dim={text_dim}, "
+                         f"num_actions={num_actions}")
+    rng = np.random.default_rng(seed)
+    lens = rng.integers(frames[0], frames[1] + 1, num_clips)
+    feats = [rng.standard_normal((int(n), dim)).astype(np.float32) for n in lens]
+    emb = rng.standard_normal((num_clips, text_dim)).astype(np.float32)
+    emb /= np.linalg.norm(emb, axis=1, keepdims=True)
+    return FeatureCorpus([f"clip{i:04d}" for i in range(num_clips)], feats, [f"action{i}" for i in range(num_actions)],
+                         rng.integers(0, num_actions, num_clips).astype(np.int64), [[i] for i in range(num_clips)],
+                         emb, "random", np.zeros(dim, np.float32), np.ones(dim, np.float32), 20.0)

@@ -7,6 +7,13 @@ MDM) and a conditioning embedding (projected sentence embedding and/or action-la
 learned "no condition" vector for classifier-free guidance). A pre-norm transformer encoder with
 sinusoidal positions attends over the token sequence with padded frames masked out; a linear head
 maps each frame token back to D features. Padded frames of the output carry no meaning.
+
+The encoder's parameters live in a ``torch.nn.TransformerEncoder`` (so the state_dict keys are
+PyTorch's), but :meth:`MotionDenoiser.forward` runs the layers itself (:func:`encoder_layer_forward`):
+one packed QKV projection and ``torch.nn.functional.scaled_dot_product_attention`` with one additive
+padding mask built once per call in the compute dtype, instead of ``nn.MultiheadAttention``'s
+per-layer mask conversion, transposes and dtype casts. Both give the same result up to float
+rounding (``tests/test_diffusion_speed.py``).
 """
 
 from __future__ import annotations
@@ -15,9 +22,11 @@ import math
 from dataclasses import asdict, dataclass, fields
 
 import torch
+import torch.nn.functional as F
 from torch import nn
 
-__all__ = ["DenoiserConfig", "Condition", "MotionDenoiser", "lengths_to_mask"]
+__all__ = ["DenoiserConfig", "Condition", "MotionDenoiser", "lengths_to_mask", "attention_bias",
+           "encoder_layer_forward"]
 
 
 @dataclass
@@ -131,6 +140,46 @@ def lengths_to_mask(lengths: torch.Tensor, max_frames: int) -> torch.Tensor:
     return torch.arange(max_frames, device=lengths.device)[None, :] < lengths[:, None]
 
 
+def attention_bias(pad: torch.Tensor, dtype: torch.dtype) -> torch.Tensor:
+    """Additive attention mask for :func:`encoder_layer_forward` from a key padding mask.
+
+    Args:
+        pad: (B, S) bool, True on padded keys (each row must keep at least one key).
+        dtype: the attention's compute dtype (bfloat16 under autocast).
+
+    Returns:
+        (B, 1, 1, S) tensor of ``dtype``: 0 on kept keys, -inf on padded ones. Its storage is
+        padded to a multiple of 8 keys so that the memory-efficient attention kernel (which wants
+        16-byte-aligned mask rows) takes it without copying.
+    """
+    B, S = pad.shape
+    width = -(-S // 8) * 8
+    bias = torch.zeros(B, 1, 1, width, dtype=dtype, device=pad.device)
+    bias[..., :S].masked_fill_(pad[:, None, None, :], float("-inf"))
+    return bias[..., :S]
+
+
+def encoder_layer_forward(layer: nn.TransformerEncoderLayer, x: torch.Tensor, bias: torch.Tensor) -> torch.Tensor:
+    """One pre-norm GELU ``nn.TransformerEncoderLayer`` (batch_first, norm_first) on (B, S, E) tokens.
+
+    The same function as ``layer(x, src_key_padding_mask=pad)`` (dropout included when the layer
+    is in training mode) with ``bias = attention_bias(pad, dtype)``, computed with one packed QKV
+    projection and ``F.scaled_dot_product_attention``.
+    """
+    attn = layer.self_attn
+    B, S, E = x.shape
+    H = attn.num_heads
+    h = layer.norm1(x)
+    qkv = F.linear(h, attn.in_proj_weight, attn.in_proj_bias).view(B, S, 3, H, E // H).permute(2, 0, 3, 1, 4)
+    q, k, v = qkv.unbind(0)
+    p = attn.dropout if layer.training else 0.0
+    a = F.scaled_dot_product_attention(q, k, v, attn_mask=bias.to(q.dtype), dropout_p=p)
+    a = a.transpose(1, 2).reshape(B, S, E)
+    x = x + layer.dropout1(attn.out_proj(a))
+    h = layer.linear2(layer.dropout(F.gelu(layer.linear1(layer.norm2(x)))))
+    return x + layer.dropout2(h)
+
+
 def _sinusoid(positions: torch.Tensor, dim: int) -> torch.Tensor:
     """Transformer sinusoidal encoding of (N,) positions -> (N, dim)."""
     half = dim // 2
@@ -183,8 +232,9 @@ class MotionDenoiser(nn.Module):
             a = cond.action.long()
             if a.shape != (batch,):
                 raise ValueError(f"action: expected shape ({batch},), got {tuple(a.shape)}")
-            # Range checked on CPU tensors only: on an accelerator it would stall every step.
-            if a.device.type == "cpu" and a.numel() and (int(a.min()) < 0 or int(a.max()) >= c.num_actions):
+            # Range checked on CPU tensors only: on an accelerator it would stall every step (and it
+            # is skipped while torch.compile traces, where it would break the graph).
+            if a.device.type == "cpu" and not torch.compiler.is_compiling() and a.numel() and (int(a.min()) < 0 or int(a.max()) >= c.num_actions):
                 raise ValueError(f"action: expected indices in [0, {c.num_actions}), got [{int(a.min())}, {int(a.max())}]")
             m = cond.action_mask if cond.action_mask is not None else torch.ones(batch, dtype=torch.bool, device=device)
             total = total + self.action_emb(a) * m[:, None].to(total.dtype)
@@ -226,5 +276,10 @@ class MotionDenoiser(nn.Module):
         tokens = torch.cat([emb[:, None, :].to(x.dtype), self.input_proj(x)], 1)
         tokens = self.input_dropout(tokens + self.pos_enc[: T + 1][None].to(tokens.dtype))
         pad = torch.cat([torch.zeros(B, 1, dtype=torch.bool, device=x.device), ~mask.bool()], 1)
-        h = self.encoder(tokens, src_key_padding_mask=pad)
+        h = tokens
+        dev = x.device.type
+        dtype = torch.get_autocast_dtype(dev) if torch.is_autocast_enabled(dev) else tokens.dtype
+        bias = attention_bias(pad, dtype)
+        for layer in self.encoder.layers:
+            h = encoder_layer_forward(layer, h, bias)
         return self.output_proj(self.final_norm(h[:, 1:]))

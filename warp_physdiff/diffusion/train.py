@@ -25,7 +25,7 @@ from .data import WindowBatcher, load_corpus
 from .denoiser import DenoiserConfig, MotionDenoiser
 from .scheduler import DiffusionScheduler, SchedulerConfig
 
-__all__ = ["TrainConfig", "TrainResult", "train_denoiser"]
+__all__ = ["TrainConfig", "TrainResult", "train_denoiser", "make_optimizer", "make_train_step"]
 
 
 @dataclass
@@ -179,6 +179,73 @@ def _condition_dropout(cond, batch: int, cfg: TrainConfig, generator, device):
     return cond.dropped(keep)
 
 
+def make_optimizer(model: torch.nn.Module, cfg: TrainConfig, device) -> torch.optim.AdamW:
+    """AdamW over ``model`` with :func:`_param_groups`: the fused kernel on CUDA (one launch for
+    all parameters), the multi-tensor (``foreach``) path elsewhere. Both compute the same update
+    as the per-parameter loop up to float rounding."""
+    fused = torch.device(device).type == "cuda"
+    return torch.optim.AdamW(_param_groups(model, cfg.weight_decay), lr=cfg.lr, betas=(0.9, 0.999),
+                             fused=True if fused else None, foreach=None if fused else True)
+
+
+def _set_optimizer_path(opt: torch.optim.Optimizer, fused: bool) -> None:
+    """Keep the fused/foreach choice after ``load_state_dict`` (which restores the saved groups' flags)."""
+    for g in opt.param_groups:
+        g["fused"], g["foreach"] = (True, None) if fused else (None, True)
+
+
+def make_train_step(model: torch.nn.Module, opt: torch.optim.Optimizer, batcher: WindowBatcher,
+                    scheduler: DiffusionScheduler, cfg: TrainConfig, generator: torch.Generator,
+                    ema: torch.nn.Module | None = None, forward=None):
+    """The training step of :func:`train_denoiser`, as a function ``step_fn(step) -> loss``.
+
+    Args:
+        model: the denoiser being trained (in training mode).
+        opt: its optimizer (:func:`make_optimizer`).
+        batcher: batches of ``cfg.batch_size`` windows on the training device.
+        scheduler: the noise schedule.
+        cfg: batch size, learning-rate schedule, condition dropout, clipping, EMA decay, autocast.
+        generator: torch generator on the batcher's device (batches, dropout, timesteps, noise).
+        ema: the EMA copy of ``model`` updated after each step (None = no EMA).
+        forward: what to call for the model's forward (``torch.compile(model)``; None = ``model``).
+
+    Returns:
+        ``step_fn(step: int) -> torch.Tensor``: one optimisation step at global step ``step``
+        (learning rate :func:`_lr_at`, EMA decay ``min(ema_decay, (1 + step) / (10 + step))``),
+        returning the detached scalar loss on the device. It reads nothing back to the host, so a
+        CUDA step is queued without waiting for the GPU.
+    """
+    device = batcher.device
+    use_amp = cfg.amp and device.type == "cuda"
+    fwd = forward if forward is not None else model
+    params = [p for p in model.parameters()]
+    ema_params = list(ema.parameters()) if ema is not None else []
+
+    def step_fn(step: int) -> torch.Tensor:
+        lr = _lr_at(cfg, step)
+        for g in opt.param_groups:
+            g["lr"] = lr
+        x0, mask, cond = batcher.sample(cfg.batch_size, generator)
+        cond = _condition_dropout(cond, cfg.batch_size, cfg, generator, device)
+        t = scheduler.sample_timesteps(cfg.batch_size, device, generator)
+        noise = torch.randn(x0.shape, generator=generator, device=device)
+        with torch.autocast(device.type, torch.bfloat16, enabled=use_amp):
+            pred = fwd(scheduler.add_noise(x0, noise, t), t, cond, mask)
+            loss = masked_mse(pred, x0, mask)
+        opt.zero_grad(set_to_none=True)
+        loss.backward()
+        if cfg.grad_clip:
+            torch.nn.utils.clip_grad_norm_(params, cfg.grad_clip)
+        opt.step()
+        if ema is not None:
+            with torch.no_grad():
+                d = min(cfg.ema_decay, (1 + step) / (10 + step))
+                torch._foreach_lerp_(ema_params, params, 1 - d)
+        return loss.detach()
+
+    return step_fn
+
+
 def masked_mse(pred: torch.Tensor, target: torch.Tensor, mask: torch.Tensor) -> torch.Tensor:
     """Mean squared error over valid frames: pred, target (B, T, D), mask (B, T) bool -> scalar."""
     m = mask[..., None].to(pred.dtype)
@@ -218,7 +285,7 @@ def train_denoiser(cfg: TrainConfig) -> TrainResult:
     torch.manual_seed(cfg.seed)
     model = MotionDenoiser(arch).to(device)
     ema = copy.deepcopy(model).eval().requires_grad_(False)
-    opt = torch.optim.AdamW(_param_groups(model, cfg.weight_decay), lr=cfg.lr, betas=(0.9, 0.999))
+    opt = make_optimizer(model, cfg, device)
     scheduler = DiffusionScheduler(cfg.scheduler)
     gen = torch.Generator(device=device).manual_seed(cfg.seed)
     step = 0
@@ -230,6 +297,7 @@ def train_denoiser(cfg: TrainConfig) -> TrainResult:
         model.load_state_dict(data["model"])
         ema.load_state_dict(data["ema"])
         opt.load_state_dict(data["optimizer"])
+        _set_optimizer_path(opt, fused=device.type == "cuda")
         step = int(data["step"])
         gen.manual_seed(cfg.seed + step)
     (out / "config.json").write_text(json.dumps(asdict(cfg) | {"denoiser": arch.to_dict()}, indent=1))
@@ -260,32 +328,16 @@ def train_denoiser(cfg: TrainConfig) -> TrainResult:
     running, n_running, last_loss, last_val = 0.0, 0, float("nan"), float("nan")
     bar = tqdm(total=cfg.steps, initial=step, desc="train", disable=not cfg.progress)
     model.train()
-    ema_params, model_params = list(ema.parameters()), list(model.parameters())
+    train_step = make_train_step(model, opt, batcher, scheduler, cfg, gen, ema=ema, forward=fwd)
     try:
         while step < cfg.steps:
             if cfg.max_minutes and time.time() - t0 > 60 * cfg.max_minutes:
                 print(f"max_minutes={cfg.max_minutes} reached at step {step}")
                 break
             lr = _lr_at(cfg, step)
-            for g in opt.param_groups:
-                g["lr"] = lr
-            x0, mask, cond = batcher.sample(cfg.batch_size, gen)
-            cond = _condition_dropout(cond, cfg.batch_size, cfg, gen, device)
-            t = scheduler.sample_timesteps(cfg.batch_size, device, gen)
-            noise = torch.randn(x0.shape, generator=gen, device=device)
-            with torch.autocast(device.type, torch.bfloat16, enabled=use_amp):
-                pred = fwd(scheduler.add_noise(x0, noise, t), t, cond, mask)
-                loss = masked_mse(pred, x0, mask)
-            opt.zero_grad(set_to_none=True)
-            loss.backward()
-            if cfg.grad_clip:
-                torch.nn.utils.clip_grad_norm_(model.parameters(), cfg.grad_clip)
-            opt.step()
-            with torch.no_grad():
-                d = min(cfg.ema_decay, (1 + step) / (10 + step))
-                torch._foreach_lerp_(ema_params, model_params, 1 - d)
+            loss = train_step(step)
             step += 1
-            running += loss.detach()
+            running += loss  # a device tensor: read back only at log steps
             n_running += 1
             bar.update(1)
             if step % cfg.log_every == 0 or step == cfg.steps:

@@ -1,0 +1,160 @@
+"""The fast training path: SDPA attention equals nn.TransformerEncoder, the optimizer paths agree,
+a training step reads nothing back to the host, and torch.compile captures the model whole."""
+
+from __future__ import annotations
+
+import copy
+import traceback
+
+import pytest
+import torch
+
+from warp_physdiff.diffusion.data import WindowBatcher, synthetic_corpus
+from warp_physdiff.diffusion.denoiser import Condition, DenoiserConfig, MotionDenoiser, _sinusoid, lengths_to_mask
+from warp_physdiff.diffusion.scheduler import DiffusionScheduler
+from warp_physdiff.diffusion.train import (TrainConfig, _set_optimizer_path, make_optimizer, make_train_step)
+
+SMALL = DenoiserConfig(max_frames=24, width=32, layers=2, heads=4, ff_width=64, dropout=0.0, text_dim=16,
+                       num_actions=3)
+
+pytestmark = pytest.mark.usefixtures("one_torch_thread")
+
+
+def _reference_forward(m: MotionDenoiser, x, t, cond, mask):
+    """The denoiser's forward as it was before the SDPA path: nn.TransformerEncoder with a key padding mask."""
+    B, T, _ = x.shape
+    emb = m.time_mlp(_sinusoid(t, m.config.width)) + m.condition_embedding(cond, B, x.device)
+    tok = torch.cat([emb[:, None].to(x.dtype), m.input_proj(x)], 1)
+    tok = m.input_dropout(tok + m.pos_enc[: T + 1][None].to(tok.dtype))
+    pad = torch.cat([torch.zeros(B, 1, dtype=torch.bool), ~mask], 1)
+    return m.output_proj(m.final_norm(m.encoder(tok, src_key_padding_mask=pad)[:, 1:]))
+
+
+def _inputs(B=4, T=24, seed=0):
+    g = torch.Generator().manual_seed(seed)
+    x = torch.randn(B, T, 263, generator=g)
+    mask = lengths_to_mask(torch.tensor([T, 13, 5, 1][:B]), T)
+    t = torch.randint(0, 1000, (B,), generator=g)
+    cond = Condition(text_emb=torch.randn(B, 16, generator=g), action=torch.randint(0, 3, (B,), generator=g))
+    return x, t, cond, mask
+
+
+@pytest.mark.parametrize("train_mode", [False, True])
+def test_sdpa_attention_equals_transformer_encoder(train_mode):
+    torch.manual_seed(0)
+    m = MotionDenoiser(SMALL).train(train_mode)
+    x, t, cond, mask = _inputs()
+    new = m(x, t, cond, mask)
+    ref = _reference_forward(m, x, t, cond, mask)
+    assert torch.allclose(new[mask], ref[mask], atol=1e-5, rtol=1e-5), (new - ref)[mask].abs().max()
+    # Padded frames do not leak into valid ones.
+    x2 = x.clone()
+    x2[~mask] = 100.0
+    assert torch.allclose(m(x2, t, cond, mask)[mask], new[mask], atol=1e-5)
+    if train_mode:  # gradients too
+        g_new = torch.autograd.grad(new[mask].square().sum(), list(m.parameters()))
+        g_ref = torch.autograd.grad(ref[mask].square().sum(), list(m.parameters()))
+        for a, b in zip(g_new, g_ref):
+            assert torch.allclose(a, b, atol=1e-4, rtol=1e-4)
+    with torch.autocast("cpu", torch.bfloat16):  # the bf16 path keeps to bf16 rounding
+        low = m(x, t, cond, mask).float()
+    assert (low - ref)[mask].abs().max() < 0.05 * ref[mask].abs().max()
+
+
+def test_attention_dropout_is_used_in_training():
+    torch.manual_seed(0)
+    m = MotionDenoiser(DenoiserConfig(max_frames=24, width=32, layers=1, heads=4, ff_width=64, dropout=0.5,
+                                      text_dim=16, num_actions=3))
+    x, t, cond, mask = _inputs()
+    torch.manual_seed(1)
+    a = m(x, t, cond, mask)
+    torch.manual_seed(2)
+    b = m(x, t, cond, mask)
+    assert not torch.allclose(a, b)
+    m.eval()
+    assert torch.equal(m(x, t, cond, mask), m(x, t, cond, mask))
+
+
+def _setup(batch=6, seed=0):
+    corpus = synthetic_corpus(num_clips=8, frames=(10, 40), text_dim=16, num_actions=3, seed=seed)
+    cfg = TrainConfig(corpus="synthetic", batch_size=batch, warmup_steps=2, steps=10, lr=1e-3, min_frames=8,
+                      denoiser=SMALL)
+    batcher = WindowBatcher(corpus, SMALL.max_frames, cfg.min_frames, "cpu")
+    torch.manual_seed(seed)
+    model = MotionDenoiser(SMALL).train()
+    return cfg, batcher, model
+
+
+def test_optimizer_paths_agree_and_survive_resume():
+    cfg, batcher, model = _setup()
+    opt = make_optimizer(model, cfg, "cpu")
+    assert all(g["foreach"] is True for g in opt.param_groups)
+    ref_model = copy.deepcopy(model)
+    ref_opt = torch.optim.AdamW([{"params": [p for p, q in zip(ref_model.parameters(), model.parameters())
+                                             if any(q is r for r in g["params"])],
+                                  "weight_decay": g["weight_decay"]} for g in opt.param_groups],
+                                lr=cfg.lr, betas=(0.9, 0.999), foreach=False)
+    losses = []
+    for m, o in ((model, opt), (ref_model, ref_opt)):
+        step = make_train_step(m, o, batcher, DiffusionScheduler(), cfg, torch.Generator().manual_seed(3),
+                               ema=copy.deepcopy(m).requires_grad_(False))
+        losses.append(torch.stack([step(i) for i in range(4)]))
+    assert torch.allclose(losses[0], losses[1], rtol=1e-5), losses
+    for p, q in zip(model.parameters(), ref_model.parameters()):
+        assert torch.allclose(p, q, atol=1e-6)
+    # A checkpoint of the old (for-loop) optimizer loads into the new one and keeps the new path.
+    opt2 = make_optimizer(MotionDenoiser(SMALL), cfg, "cpu")
+    opt2.load_state_dict(ref_opt.state_dict())
+    assert all(g["foreach"] is False for g in opt2.param_groups)  # load_state_dict restores saved flags ...
+    _set_optimizer_path(opt2, fused=False)
+    assert all(g["foreach"] is True and g["fused"] is None for g in opt2.param_groups)  # ... so we set them again
+    _set_optimizer_path(opt2, fused=True)
+    assert all(g["fused"] is True and g["foreach"] is None for g in opt2.param_groups)
+
+
+_HOST_READS = ("item", "cpu", "numpy", "tolist", "__bool__", "__float__", "__int__", "__index__")
+
+
+def test_training_step_reads_nothing_back(monkeypatch):
+    """Every Tensor -> host read inside one step raises, except the range checks that run on CPU only.
+
+    The optimizer is AdamW(fused=True), the CUDA path (its step counters live on the device).
+    """
+    cfg, batcher, model = _setup()
+    opt = torch.optim.AdamW(model.parameters(), lr=1e-3, fused=True)
+    step = make_train_step(model, opt, batcher, DiffusionScheduler(), cfg, torch.Generator().manual_seed(0),
+                           ema=copy.deepcopy(model).requires_grad_(False))
+    step(0)  # lazy state (optimizer moments) is made on the first step
+    reads = []
+
+    def guard(name, orig):
+        def f(self, *a, **k):
+            here = [fr for fr in traceback.extract_stack()[:-1] if "warp_physdiff" in fr.filename]
+            if not (here and 'device.type == "cpu"' in (here[-1].line or "")):
+                reads.append((name, here[-1] if here else None))
+                raise AssertionError(f"host read Tensor.{name} in a training step")
+            return orig(self, *a, **k)
+        return f
+
+    for name in _HOST_READS:
+        monkeypatch.setattr(torch.Tensor, name, guard(name, getattr(torch.Tensor, name)))
+    loss = step(1)
+    monkeypatch.undo()
+    assert not reads, reads
+    assert loss.ndim == 0 and torch.isfinite(loss)
+
+
+def test_compile_captures_the_whole_forward_and_backward():
+    """torch.compile (aot_eager backend: the graph capture of --compile without a C++ build) takes the
+    training forward as one graph, and its outputs and gradients equal eager mode."""
+    torch._dynamo.reset()
+    torch.manual_seed(0)
+    m = MotionDenoiser(SMALL).train()
+    x, t, cond, mask = _inputs()
+    compiled = torch.compile(m, backend="aot_eager", fullgraph=True)
+    out = compiled(x, t, cond, mask)
+    ref = m(x, t, cond, mask)
+    assert torch.allclose(out[mask], ref[mask], atol=1e-5)
+    ga = torch.autograd.grad(out[mask].square().sum(), list(m.parameters()))
+    gb = torch.autograd.grad(ref[mask].square().sum(), list(m.parameters()))
+    assert all(torch.allclose(a, b, atol=1e-4, rtol=1e-4) for a, b in zip(ga, gb))
