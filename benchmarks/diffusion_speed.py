@@ -1,55 +1,102 @@
-"""Denoiser speed: training steps/s and sampling time (50 steps, guidance 2.5) on one device.
+"""Denoiser speed: training steps/s and windows/s, and sampling time (50 steps, guidance 2.5), on one device.
 
-Uses a randomly initialised model of the default architecture unless --weights is given (the
-speed does not depend on the weights) and random normalised windows, so it needs no corpus.
+The training step is the one ``train-diffusion`` runs (:func:`warp_physdiff.diffusion.train.make_train_step`:
+random windows from a :class:`WindowBatcher`, condition dropout, bf16 autocast on CUDA, AdamW (fused on
+CUDA), gradient clipping, EMA), on a random corpus of the real shapes (1416 clips of 20-300 frames, 263
+features, 384-d captions, 40 actions), so no corpus is needed; the default architecture is randomly
+initialised unless ``--weights`` is given (speed does not depend on the weights). ``--baseline`` also
+times the step as it was before the speed work (``nn.TransformerEncoder`` attention, AdamW with
+PyTorch's default path) on the same device, for a like-for-like speedup.
 
-    python benchmarks/diffusion_speed.py --device cuda            # on a GPU machine
-    python benchmarks/diffusion_speed.py --device cpu --quick      # a short CPU run
+    python benchmarks/diffusion_speed.py --device cuda                 # batches 256, 512, 1024, eager and compiled
+    python benchmarks/diffusion_speed.py --device cuda --baseline      # ... and the old step
+    python benchmarks/diffusion_speed.py --device cpu --quick          # a short CPU run
+
+Needs torch, numpy and tqdm only (no Warp, MuJoCo, USD or trimesh); runs from the repository root
+with or without the package installed.
 """
 
 from __future__ import annotations
 
 import argparse
+import copy
 import json
+import sys
 import time
+from pathlib import Path
 
 import torch
 
-from warp_physdiff.diffusion import (ClassifierFreeGuidance, Condition, DenoiserConfig, DiffusionScheduler,
-                                     MotionDenoiser, lengths_to_mask, load_denoiser, sample_loop)
-from warp_physdiff.diffusion.train import masked_mse
+if __package__ in (None, ""):  # run as a script: import the checkout's package
+    sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
+
+from warp_physdiff.diffusion.data import WindowBatcher, synthetic_corpus  # noqa: E402
+from warp_physdiff.diffusion.denoiser import (Condition, DenoiserConfig, MotionDenoiser,  # noqa: E402
+                                              _sinusoid)
+from warp_physdiff.diffusion.guidance import ClassifierFreeGuidance  # noqa: E402
+from warp_physdiff.diffusion.sampler import sample_loop  # noqa: E402
+from warp_physdiff.diffusion.scheduler import DiffusionScheduler  # noqa: E402
+from warp_physdiff.diffusion.train import (TrainConfig, _param_groups, make_optimizer,  # noqa: E402
+                                           make_train_step)
 
 
 def _sync(device):
     if device.type == "cuda":
-        torch.cuda.synchronize()
+        torch.cuda.synchronize(device)
 
 
-def train_speed(model, device, batch, steps, amp):
-    sch = DiffusionScheduler()
-    opt = torch.optim.AdamW(model.parameters(), lr=1e-4)
-    T, D = model.config.max_frames, model.config.feature_dim
-    x0 = torch.randn(batch, T, D, device=device)
-    mask = lengths_to_mask(torch.randint(40, T + 1, (batch,), device=device), T)
-    cond = Condition(action=torch.randint(0, max(1, model.config.num_actions), (batch,), device=device))
+class _BaselineDenoiser(MotionDenoiser):
+    """The denoiser's forward before the speed work: ``nn.TransformerEncoder`` with a key padding mask."""
+
+    def forward(self, x, timesteps, cond, mask=None):
+        c = self.config
+        B, T, _ = x.shape
+        t = torch.as_tensor(timesteps, device=x.device).long()
+        emb = self.time_mlp(_sinusoid(t, c.width)) + self.condition_embedding(cond, B, x.device)
+        tokens = torch.cat([emb[:, None, :].to(x.dtype), self.input_proj(x)], 1)
+        tokens = self.input_dropout(tokens + self.pos_enc[: T + 1][None].to(tokens.dtype))
+        pad = torch.cat([torch.zeros(B, 1, dtype=torch.bool, device=x.device), ~mask.bool()], 1)
+        return self.output_proj(self.final_norm(self.encoder(tokens, src_key_padding_mask=pad)[:, 1:]))
+
+
+def train_speed(arch: DenoiserConfig, state: dict | None, batcher: WindowBatcher, batch: int, steps: int,
+                warmup: int, compile: bool, baseline: bool) -> dict:
+    """Steps/s of the training step at ``batch`` windows (``warmup`` untimed steps first)."""
+    device = batcher.device
+    torch.manual_seed(0)
+    model = (_BaselineDenoiser if baseline else MotionDenoiser)(arch).to(device)
+    if state is not None:
+        model.load_state_dict(state)
     model.train()
-
-    def step():
-        t = sch.sample_timesteps(batch, device)
-        with torch.autocast(device.type, torch.bfloat16, enabled=amp):
-            loss = masked_mse(model(sch.add_noise(x0, torch.randn_like(x0), t), t, cond, mask), x0, mask)
-        opt.zero_grad(set_to_none=True)
-        loss.backward()
-        opt.step()
-
-    for _ in range(3):
-        step()
-    _sync(device)
+    ema = copy.deepcopy(model).eval().requires_grad_(False)
+    cfg = TrainConfig(corpus="synthetic", batch_size=batch, steps=warmup + steps, denoiser=arch)
+    opt = (torch.optim.AdamW(_param_groups(model, cfg.weight_decay), lr=cfg.lr, betas=(0.9, 0.999)) if baseline
+           else make_optimizer(model, cfg, device))
+    fwd = torch.compile(model) if compile else model
+    step_fn = make_train_step(model, opt, batcher, DiffusionScheduler(), cfg,
+                              torch.Generator(device=device).manual_seed(0), ema=ema, forward=fwd)
+    if device.type == "cuda":
+        torch.cuda.reset_peak_memory_stats(device)
     t0 = time.perf_counter()
-    for _ in range(steps):
-        step()
+    for i in range(warmup):
+        step_fn(i)
     _sync(device)
-    return steps / (time.perf_counter() - t0)
+    t1 = time.perf_counter()
+    for i in range(warmup, warmup + steps):
+        loss = step_fn(i)
+    _sync(device)
+    rate = steps / (time.perf_counter() - t1)
+    res = {"path": "baseline" if baseline else "current", "compile": compile, "batch": batch,
+           "steps_per_s": round(rate, 2), "windows_per_s": round(rate * batch, 1),
+           "warmup_s": round(t1 - t0, 1), "final_loss": round(float(loss), 4)}
+    if device.type == "cuda":
+        res["peak_gib"] = round(torch.cuda.max_memory_allocated(device) / 2 ** 30, 2)
+    del model, ema, opt, fwd, step_fn
+    if compile:
+        torch._dynamo.reset()
+    if device.type == "cuda":
+        torch.cuda.empty_cache()
+    return res
 
 
 def sample_time(model, device, batch, frames, num_steps):
@@ -69,23 +116,57 @@ def sample_time(model, device, batch, frames, num_steps):
 def main() -> None:
     p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     p.add_argument("--device", default="cuda" if torch.cuda.is_available() else "cpu")
-    p.add_argument("--weights", default="", help="exported weights (default: random default architecture)")
-    p.add_argument("--batch", type=int, default=256, help="training batch")
-    p.add_argument("--quick", action="store_true", help="few steps, small batches (CPU)")
+    p.add_argument("--weights", default="", help="exported weights or checkpoint (default: random default architecture)")
+    p.add_argument("--batch", type=int, nargs="+", default=[256, 512, 1024], help="training batches to time")
+    p.add_argument("--compile", choices=["off", "on", "both"], default="both", help="torch.compile the forward")
+    p.add_argument("--baseline", action="store_true", help="also time the step before the speed work")
+    p.add_argument("--steps", type=int, default=100, help="timed training steps per setting")
+    p.add_argument("--warmup", type=int, default=10, help="untimed steps first (compilation happens here)")
+    p.add_argument("--no-sample", action="store_true", help="skip the sampling times")
+    p.add_argument("--quick", action="store_true", help="3 steps at batch 8, eager only, one sampling time (CPU)")
+    p.add_argument("--threads", type=int, default=0, help="torch threads on CPU (0 = torch's default)")
+    p.add_argument("--json", default="", help="also write the results to this file")
     args = p.parse_args()
     device = torch.device(args.device)
+    if args.threads:
+        torch.set_num_threads(args.threads)
     if device.type == "cuda":
         torch.backends.cuda.matmul.allow_tf32 = True
-    model = (load_denoiser(args.weights, device).model if args.weights
-             else MotionDenoiser(DenoiserConfig(num_actions=40)).to(device))
-    train_steps, batch = (3, 8) if args.quick else (50, args.batch)
-    res = {"device": torch.cuda.get_device_name(device) if device.type == "cuda" else "cpu",
-           "parameters": model.num_parameters(), "train_batch": batch,
-           "train_steps_per_s": train_speed(model, device, batch, train_steps, amp=device.type == "cuda")}
-    n = 5 if args.quick else 50
-    for b in ((1,) if args.quick else (1, 64, 256)):
-        res[f"sample_s_batch{b}_196frames_{n}steps"] = sample_time(model, device, b, 196, n)
+        torch.backends.cudnn.allow_tf32 = True
+    corpus = synthetic_corpus(num_clips=1416, frames=(20, 300), num_actions=40)
+    if args.weights:
+        from warp_physdiff.diffusion.checkpoint import load_denoiser
+
+        loaded = load_denoiser(args.weights, device).model
+        arch, state = loaded.config, loaded.state_dict()
+    else:
+        arch, state = DenoiserConfig(num_actions=40), None
+    batcher = WindowBatcher(corpus, arch.max_frames, 40, device)
+    batches, compiles = ([8], [False]) if args.quick else (args.batch, {"off": [False], "on": [True],
+                                                                        "both": [False, True]}[args.compile])
+    steps, warmup = (3, 1) if args.quick else (args.steps, args.warmup)
+    name = torch.cuda.get_device_name(device) if device.type == "cuda" else f"cpu ({torch.get_num_threads()} threads)"
+    res = {"device": name, "torch": torch.__version__, "parameters": sum(p.numel() for p in MotionDenoiser(arch).parameters()),
+           "timed_steps": steps, "train": []}
+    print(f"{name}, torch {torch.__version__}; {steps} timed steps after {warmup} warmup steps")
+    print(f"{'path':>8} {'compile':>7} {'batch':>5} {'steps/s':>8} {'windows/s':>10} {'warmup s':>8} {'peak GiB':>8}")
+    for baseline in ([True, False] if args.baseline else [False]):
+        for compile in ([False] if baseline else compiles):
+            for b in batches:
+                r = train_speed(arch, state, batcher, b, steps, warmup, compile, baseline)
+                res["train"].append(r)
+                print(f"{r['path']:>8} {str(compile):>7} {b:>5} {r['steps_per_s']:>8.2f} {r['windows_per_s']:>10.1f} "
+                      f"{r['warmup_s']:>8.1f} {r.get('peak_gib', float('nan')):>8.2f}", flush=True)
+    if not args.no_sample:
+        model = MotionDenoiser(arch).to(device)
+        if state is not None:
+            model.load_state_dict(state)
+        n = 5 if args.quick else 50
+        for b in ((1,) if args.quick else (1, 64, 256)):
+            res[f"sample_s_batch{b}_196frames_{n}steps"] = round(sample_time(model, device, b, 196, n), 3)
     print(json.dumps(res, indent=1))
+    if args.json:
+        Path(args.json).write_text(json.dumps(res, indent=1))
 
 
 if __name__ == "__main__":

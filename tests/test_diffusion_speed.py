@@ -158,3 +158,26 @@ def test_compile_captures_the_whole_forward_and_backward():
     ga = torch.autograd.grad(out[mask].square().sum(), list(m.parameters()))
     gb = torch.autograd.grad(ref[mask].square().sum(), list(m.parameters()))
     assert all(torch.allclose(a, b, atol=1e-4, rtol=1e-4) for a, b in zip(ga, gb))
+
+
+def test_shipped_weights_give_the_same_outputs():
+    """The shipped denoiser loads unchanged (same state_dict keys) and the SDPA path reproduces the
+    nn.TransformerEncoder outputs with its weights."""
+    from warp_physdiff.diffusion.checkpoint import load_denoiser
+    from warp_physdiff.diffusion.pipeline import shipped_weights
+
+    try:
+        path = shipped_weights()
+    except FileNotFoundError:
+        pytest.skip("no denoiser weights shipped in this checkout")
+    m = load_denoiser(path, "cpu").model.eval()
+    g = torch.Generator().manual_seed(0)
+    B, T = 2, 60
+    x = torch.randn(B, T, m.config.feature_dim, generator=g)
+    mask = lengths_to_mask(torch.tensor([60, 33]), T)
+    t = torch.tensor([10, 700])
+    cond = Condition(text_emb=torch.nn.functional.normalize(torch.randn(B, m.config.text_dim, generator=g), dim=1),
+                     action=torch.tensor([0, 5]), action_mask=torch.tensor([True, False]))
+    with torch.no_grad():
+        new, ref = m(x, t, cond, mask), _reference_forward(m, x, t, cond, mask)
+    assert torch.allclose(new[mask], ref[mask], atol=1e-4, rtol=1e-4), (new - ref)[mask].abs().max()
