@@ -2,9 +2,10 @@
 
 The training step is the one ``train-diffusion`` runs (:func:`warp_physdiff.diffusion.train.make_train_step`:
 random windows from a :class:`WindowBatcher`, condition dropout, bf16 autocast on CUDA, AdamW (fused on
-CUDA), gradient clipping, EMA), on a random corpus of the real shapes (1416 clips of 20-300 frames, 263
-features, 384-d captions, 40 actions), so no corpus is needed; the default architecture is randomly
-initialised unless ``--weights`` is given (speed does not depend on the weights). ``--baseline`` also
+CUDA), gradient clipping, EMA), on a random corpus of the real shapes (1416 clips of 20-196 frames,
+mean 108 as in the first corpus, 263 features, 384-d captions, 40 actions), so no corpus is needed;
+the default architecture is randomly initialised unless ``--weights`` is given (speed does not
+depend on the weights). ``--baseline`` also
 times the step as it was before the speed work (``nn.TransformerEncoder`` attention, AdamW with
 PyTorch's default path) on the same device, for a like-for-like speedup.
 
@@ -59,9 +60,9 @@ class _BaselineDenoiser(MotionDenoiser):
         return self.output_proj(self.final_norm(self.encoder(tokens, src_key_padding_mask=pad)[:, 1:]))
 
 
-def train_speed(arch: DenoiserConfig, state: dict | None, batcher: WindowBatcher, batch: int, steps: int,
-                warmup: int, compile: bool, baseline: bool) -> dict:
-    """Steps/s of the training step at ``batch`` windows (``warmup`` untimed steps first)."""
+def build_step(arch: DenoiserConfig, state: dict | None, batcher: WindowBatcher, batch: int, steps: int,
+               compile: bool, baseline: bool, compile_mode: str = "default"):
+    """The training step (``step_fn(step) -> loss``) of the current or the baseline path, and its model."""
     device = batcher.device
     torch.manual_seed(0)
     model = (_BaselineDenoiser if baseline else MotionDenoiser)(arch).to(device)
@@ -69,12 +70,19 @@ def train_speed(arch: DenoiserConfig, state: dict | None, batcher: WindowBatcher
         model.load_state_dict(state)
     model.train()
     ema = copy.deepcopy(model).eval().requires_grad_(False)
-    cfg = TrainConfig(corpus="synthetic", batch_size=batch, steps=warmup + steps, denoiser=arch)
+    cfg = TrainConfig(corpus="synthetic", batch_size=batch, steps=steps, denoiser=arch)
     opt = (torch.optim.AdamW(_param_groups(model, cfg.weight_decay), lr=cfg.lr, betas=(0.9, 0.999)) if baseline
            else make_optimizer(model, cfg, device))
-    fwd = torch.compile(model) if compile else model
-    step_fn = make_train_step(model, opt, batcher, DiffusionScheduler(), cfg,
-                              torch.Generator(device=device).manual_seed(0), ema=ema, forward=fwd)
+    fwd = torch.compile(model, mode=compile_mode) if compile else model
+    return make_train_step(model, opt, batcher, DiffusionScheduler(), cfg,
+                           torch.Generator(device=device).manual_seed(0), ema=ema, forward=fwd), model
+
+
+def train_speed(arch: DenoiserConfig, state: dict | None, batcher: WindowBatcher, batch: int, steps: int,
+                warmup: int, compile: bool, baseline: bool, compile_mode: str = "default") -> dict:
+    """Steps/s of the training step at ``batch`` windows (``warmup`` untimed steps first)."""
+    device = batcher.device
+    step_fn, model = build_step(arch, state, batcher, batch, warmup + steps, compile, baseline, compile_mode)
     if device.type == "cuda":
         torch.cuda.reset_peak_memory_stats(device)
     t0 = time.perf_counter()
@@ -86,16 +94,81 @@ def train_speed(arch: DenoiserConfig, state: dict | None, batcher: WindowBatcher
         loss = step_fn(i)
     _sync(device)
     rate = steps / (time.perf_counter() - t1)
-    res = {"path": "baseline" if baseline else "current", "compile": compile, "batch": batch,
+    res = {"path": "baseline" if baseline else "current", "compile": compile_mode if compile else False, "batch": batch,
            "steps_per_s": round(rate, 2), "windows_per_s": round(rate * batch, 1),
            "warmup_s": round(t1 - t0, 1), "final_loss": round(float(loss), 4)}
     if device.type == "cuda":
         res["peak_gib"] = round(torch.cuda.max_memory_allocated(device) / 2 ** 30, 2)
-    del model, ema, opt, fwd, step_fn
+    del model, step_fn
     if compile:
         torch._dynamo.reset()
     if device.type == "cuda":
         torch.cuda.empty_cache()
+    return res
+
+
+_HOST_READS = ("item", "cpu", "numpy", "tolist", "__bool__", "__float__", "__int__", "__index__")
+_PHASES = ("train.batch", "train.forward", "train.backward", "train.optimizer", "train.ema")
+
+
+def profile_step(arch, state, batcher, batch: int, compile: bool, baseline: bool, steps: int = 3) -> dict:
+    """Where one training step's time goes: torch.profiler over ``steps`` steps (after 2 warmup steps),
+    host reads per step (Tensor.item/cpu/numpy/tolist/__bool__/__float__/__int__/__index__ calls, by
+    caller), and on CUDA the synchronisations ``torch.cuda.set_sync_debug_mode`` reports."""
+    import collections
+    import traceback
+    import warnings
+
+    from torch.profiler import ProfilerActivity, profile
+
+    device = batcher.device
+    step_fn, model = build_step(arch, state, batcher, batch, 100, compile, baseline)
+    for i in range(2):
+        step_fn(i)
+    reads: collections.Counter = collections.Counter()
+    originals = {n: getattr(torch.Tensor, n) for n in _HOST_READS}
+
+    def counting(name, orig):
+        def f(self, *a, **k):
+            fr = traceback.extract_stack(limit=2)[0]
+            reads[f"Tensor.{name} from {Path(fr.filename).name}:{fr.lineno} ({fr.name})"] += 1
+            return orig(self, *a, **k)
+        return f
+
+    for n, f in originals.items():
+        setattr(torch.Tensor, n, counting(n, f))
+    try:
+        with warnings.catch_warnings(record=True) as caught:
+            warnings.simplefilter("always")
+            if device.type == "cuda":
+                torch.cuda.set_sync_debug_mode("warn")
+            step_fn(2)
+            if device.type == "cuda":
+                torch.cuda.set_sync_debug_mode("default")
+    finally:
+        for n, f in originals.items():
+            setattr(torch.Tensor, n, f)
+    _sync(device)
+    syncs = [str(w.message).splitlines()[0] for w in caught if "synchroniz" in str(w.message)]
+    acts = [ProfilerActivity.CPU] + ([ProfilerActivity.CUDA] if device.type == "cuda" else [])
+    with profile(activities=acts) as prof:
+        for i in range(3, 3 + steps):
+            step_fn(i)
+        _sync(device)
+    ev = prof.key_averages()
+    res = {"path": "baseline" if baseline else "current", "compile": compile, "batch": batch,
+           "aten_calls_per_step": round(sum(e.count for e in ev if e.key.startswith("aten::")) / steps),
+           "phase_cpu_ms_per_step": {e.key: round(e.cpu_time_total / 1e3 / steps, 2) for e in ev if e.key in _PHASES},
+           "host_reads_per_step": dict(reads), "cuda_syncs_reported": syncs}
+    if device.type == "cuda":
+        kernels = [e for e in ev if e.device_type == torch.autograd.DeviceType.CUDA]
+        res["cuda_kernels_per_step"] = round(sum(e.count for e in kernels) / steps)
+        res["cuda_kernel_ms_per_step"] = round(sum(e.self_device_time_total for e in kernels) / 1e3 / steps, 2)
+    sort = "self_cuda_time_total" if device.type == "cuda" else "self_cpu_time_total"
+    res["table"] = ev.table(sort_by=sort, row_limit=15)
+    del model, step_fn
+    if compile:
+        torch._dynamo.reset()
     return res
 
 
@@ -119,12 +192,17 @@ def main() -> None:
     p.add_argument("--weights", default="", help="exported weights or checkpoint (default: random default architecture)")
     p.add_argument("--batch", type=int, nargs="+", default=[256, 512, 1024], help="training batches to time")
     p.add_argument("--compile", choices=["off", "on", "both"], default="both", help="torch.compile the forward")
+    p.add_argument("--compile-mode", default="default",
+                   choices=["default", "reduce-overhead", "max-autotune", "max-autotune-no-cudagraphs"],
+                   help="torch.compile mode of the compiled runs")
     p.add_argument("--baseline", action="store_true", help="also time the step before the speed work")
     p.add_argument("--steps", type=int, default=100, help="timed training steps per setting")
     p.add_argument("--warmup", type=int, default=10, help="untimed steps first (compilation happens here)")
     p.add_argument("--no-sample", action="store_true", help="skip the sampling times")
     p.add_argument("--quick", action="store_true", help="3 steps at batch 8, eager only, one sampling time (CPU)")
     p.add_argument("--threads", type=int, default=0, help="torch threads on CPU (0 = torch's default)")
+    p.add_argument("--profile", action="store_true",
+                   help="instead of timing: profile the baseline and the current step at the first --batch")
     p.add_argument("--json", default="", help="also write the results to this file")
     args = p.parse_args()
     device = torch.device(args.device)
@@ -133,7 +211,7 @@ def main() -> None:
     if device.type == "cuda":
         torch.backends.cuda.matmul.allow_tf32 = True
         torch.backends.cudnn.allow_tf32 = True
-    corpus = synthetic_corpus(num_clips=1416, frames=(20, 300), num_actions=40)
+    corpus = synthetic_corpus(num_clips=1416, frames=(20, 196), num_actions=40)  # the first corpus: 108 frames a clip
     if args.weights:
         from warp_physdiff.diffusion.checkpoint import load_denoiser
 
@@ -148,14 +226,22 @@ def main() -> None:
     name = torch.cuda.get_device_name(device) if device.type == "cuda" else f"cpu ({torch.get_num_threads()} threads)"
     res = {"device": name, "torch": torch.__version__, "parameters": sum(p.numel() for p in MotionDenoiser(arch).parameters()),
            "timed_steps": steps, "train": []}
+    if args.profile:
+        for baseline, compile in [(True, False)] + [(False, c) for c in compiles]:
+            r = profile_step(arch, state, batcher, args.batch[0] if not args.quick else 8, compile, baseline)
+            table = r.pop("table")
+            print(f"== {r['path']} step, compile={compile}, batch {r['batch']}, {name}")
+            print(json.dumps(r, indent=1))
+            print(table)
+        return
     print(f"{name}, torch {torch.__version__}; {steps} timed steps after {warmup} warmup steps")
-    print(f"{'path':>8} {'compile':>7} {'batch':>5} {'steps/s':>8} {'windows/s':>10} {'warmup s':>8} {'peak GiB':>8}")
+    print(f"{'path':>8} {'compile':>15} {'batch':>5} {'steps/s':>8} {'windows/s':>10} {'warmup s':>8} {'peak GiB':>8}")
     for baseline in ([True, False] if args.baseline else [False]):
         for compile in ([False] if baseline else compiles):
             for b in batches:
-                r = train_speed(arch, state, batcher, b, steps, warmup, compile, baseline)
+                r = train_speed(arch, state, batcher, b, steps, warmup, compile, baseline, args.compile_mode)
                 res["train"].append(r)
-                print(f"{r['path']:>8} {str(compile):>7} {b:>5} {r['steps_per_s']:>8.2f} {r['windows_per_s']:>10.1f} "
+                print(f"{r['path']:>8} {str(r['compile']):>15} {b:>5} {r['steps_per_s']:>8.2f} {r['windows_per_s']:>10.1f} "
                       f"{r['warmup_s']:>8.1f} {r.get('peak_gib', float('nan')):>8.2f}", flush=True)
     if not args.no_sample:
         model = MotionDenoiser(arch).to(device)

@@ -24,7 +24,10 @@ def register(sub) -> None:
     p.add_argument("--val-every", type=int, default=1000, help="steps between validation losses (0 = off)")
     p.add_argument("--device", default="auto", choices=["auto", "cpu", "cuda"], help="training device")
     p.add_argument("--no-amp", action="store_true", help="no bf16 autocast on CUDA")
-    p.add_argument("--compile", action="store_true", help="torch.compile the model")
+    p.add_argument("--compile", action="store_true", help="torch.compile the model's forward (CUDA)")
+    p.add_argument("--compile-mode", default="default",
+                   choices=["default", "reduce-overhead", "max-autotune", "max-autotune-no-cudagraphs"],
+                   help="torch.compile mode with --compile (reduce-overhead: CUDA graphs)")
     p.add_argument("--no-text", action="store_true", help="train without text conditioning")
     p.add_argument("--no-actions", action="store_true", help="train without action labels")
     p.add_argument("--layers", type=int, default=8, help="transformer layers")
@@ -47,7 +50,7 @@ def run(args: argparse.Namespace) -> int:
     cfg = TrainConfig(
         corpus=args.corpus, out=args.out, steps=args.steps, batch_size=args.batch_size, lr=args.lr,
         warmup_steps=args.warmup_steps, ema_decay=args.ema_decay, cpu_threads=args.threads, max_minutes=args.max_minutes, ckpt_every=args.ckpt_every,
-        val_every=args.val_every, device=args.device, amp=not args.no_amp, compile=args.compile,
+        val_every=args.val_every, device=args.device, amp=not args.no_amp, compile=args.compile, compile_mode=args.compile_mode,
         use_text=not args.no_text, use_actions=not args.no_actions, seed=args.seed, resume=not args.no_resume,
         progress=not args.no_progress,
         denoiser=DenoiserConfig(layers=args.layers, width=args.width, heads=args.heads, ff_width=args.ff_width),

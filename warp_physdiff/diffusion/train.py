@@ -18,6 +18,7 @@ from dataclasses import asdict, dataclass, field
 from pathlib import Path
 
 import torch
+from torch.profiler import record_function
 from tqdm.auto import tqdm
 
 from .checkpoint import check_architecture, read_checkpoint, save_checkpoint
@@ -73,7 +74,9 @@ class TrainConfig:
     amp: bool = True
     """bf16 autocast on CUDA (ignored on CPU)."""
     compile: bool = False
-    """``torch.compile`` the model (CUDA)."""
+    """``torch.compile`` the model's forward (meant for CUDA; the first steps compile, ~1 min)."""
+    compile_mode: str = "default"
+    """``torch.compile`` mode with ``compile``: ``"default"``, ``"reduce-overhead"`` (CUDA graphs) or ``"max-autotune"``."""
     cpu_threads: int = 0
     """torch intra-op threads for a CPU run (0 = torch's default)."""
     seed: int = 0
@@ -97,6 +100,9 @@ class TrainConfig:
             raise ValueError("use_text, use_actions: at least one conditioning input is needed")
         if self.device not in ("auto", "cpu", "cuda"):
             raise ValueError(f"device: expected 'auto', 'cpu' or 'cuda', got {self.device!r}")
+        if self.compile_mode not in ("default", "reduce-overhead", "max-autotune", "max-autotune-no-cudagraphs"):
+            raise ValueError(f"compile_mode: expected 'default', 'reduce-overhead', 'max-autotune' or "
+                             f"'max-autotune-no-cudagraphs', got {self.compile_mode!r}")
         if self.max_minutes < 0:
             raise ValueError(f"max_minutes: expected a number >= 0, got {self.max_minutes}")
 
@@ -213,7 +219,9 @@ def make_train_step(model: torch.nn.Module, opt: torch.optim.Optimizer, batcher:
         ``step_fn(step: int) -> torch.Tensor``: one optimisation step at global step ``step``
         (learning rate :func:`_lr_at`, EMA decay ``min(ema_decay, (1 + step) / (10 + step))``),
         returning the detached scalar loss on the device. It reads nothing back to the host, so a
-        CUDA step is queued without waiting for the GPU.
+        CUDA step is queued without waiting for the GPU. Its phases are labelled for
+        ``torch.profiler`` (``train.batch``, ``train.forward``, ``train.backward``,
+        ``train.optimizer``, ``train.ema``).
     """
     device = batcher.device
     use_amp = cfg.amp and device.type == "cuda"
@@ -225,20 +233,23 @@ def make_train_step(model: torch.nn.Module, opt: torch.optim.Optimizer, batcher:
         lr = _lr_at(cfg, step)
         for g in opt.param_groups:
             g["lr"] = lr
-        x0, mask, cond = batcher.sample(cfg.batch_size, generator)
-        cond = _condition_dropout(cond, cfg.batch_size, cfg, generator, device)
-        t = scheduler.sample_timesteps(cfg.batch_size, device, generator)
-        noise = torch.randn(x0.shape, generator=generator, device=device)
-        with torch.autocast(device.type, torch.bfloat16, enabled=use_amp):
+        with record_function("train.batch"):
+            x0, mask, cond = batcher.sample(cfg.batch_size, generator)
+            cond = _condition_dropout(cond, cfg.batch_size, cfg, generator, device)
+            t = scheduler.sample_timesteps(cfg.batch_size, device, generator)
+            noise = torch.randn(x0.shape, generator=generator, device=device)
+        with record_function("train.forward"), torch.autocast(device.type, torch.bfloat16, enabled=use_amp):
             pred = fwd(scheduler.add_noise(x0, noise, t), t, cond, mask)
             loss = masked_mse(pred, x0, mask)
-        opt.zero_grad(set_to_none=True)
-        loss.backward()
-        if cfg.grad_clip:
-            torch.nn.utils.clip_grad_norm_(params, cfg.grad_clip)
-        opt.step()
+        with record_function("train.backward"):
+            opt.zero_grad(set_to_none=True)
+            loss.backward()
+        with record_function("train.optimizer"):
+            if cfg.grad_clip:
+                torch.nn.utils.clip_grad_norm_(params, cfg.grad_clip)
+            opt.step()
         if ema is not None:
-            with torch.no_grad():
+            with record_function("train.ema"), torch.no_grad():
                 d = min(cfg.ema_decay, (1 + step) / (10 + step))
                 torch._foreach_lerp_(ema_params, params, 1 - d)
         return loss.detach()
@@ -309,7 +320,7 @@ def train_denoiser(cfg: TrainConfig) -> TrainResult:
                 "model": model.state_dict(), "ema": ema.state_dict(), "optimizer": opt.state_dict(),
                 "step": step, "train": asdict(cfg)}
 
-    fwd = torch.compile(model) if cfg.compile else model
+    fwd = torch.compile(model, mode=cfg.compile_mode) if cfg.compile else model
     use_amp = cfg.amp and device.type == "cuda"
     writer = _ScalarLog(out)
     if val is not None:
