@@ -9,7 +9,8 @@ depend on the weights). ``--baseline`` also
 times the step as it was before the speed work (``nn.TransformerEncoder`` attention, AdamW with
 PyTorch's default path) on the same device, for a like-for-like speedup.
 
-    python benchmarks/diffusion_speed.py --device cuda                 # batches 256, 512, 1024, eager and compiled
+    python benchmarks/diffusion_speed.py --device cuda                 # batches 256, 512, 1024, eager and
+                                                                       # compiled, padded and packed
     python benchmarks/diffusion_speed.py --device cuda --baseline      # ... and the old step
     python benchmarks/diffusion_speed.py --device cpu --quick          # a short CPU run
 
@@ -26,6 +27,7 @@ import sys
 import time
 from pathlib import Path
 
+import numpy as np
 import torch
 
 if __package__ in (None, ""):  # run as a script: import the checkout's package
@@ -61,7 +63,7 @@ class _BaselineDenoiser(MotionDenoiser):
 
 
 def build_step(arch: DenoiserConfig, state: dict | None, batcher: WindowBatcher, batch: int, steps: int,
-               compile: bool, baseline: bool, compile_mode: str = "default"):
+               compile: bool, baseline: bool, compile_mode: str = "default", pack_tokens: int = 0):
     """The training step (``step_fn(step) -> loss``) of the current or the baseline path, and its model."""
     device = batcher.device
     torch.manual_seed(0)
@@ -70,19 +72,31 @@ def build_step(arch: DenoiserConfig, state: dict | None, batcher: WindowBatcher,
         model.load_state_dict(state)
     model.train()
     ema = copy.deepcopy(model).eval().requires_grad_(False)
-    cfg = TrainConfig(corpus="synthetic", batch_size=batch, steps=steps, denoiser=arch)
+    cfg = TrainConfig(corpus="synthetic", batch_size=batch, steps=steps, denoiser=arch, pack_tokens=pack_tokens)
     opt = (torch.optim.AdamW(_param_groups(model, cfg.weight_decay), lr=cfg.lr, betas=(0.9, 0.999)) if baseline
            else make_optimizer(model, cfg, device))
-    fwd = torch.compile(model, mode=compile_mode) if compile else model
+    own = model.forward_packed if pack_tokens else model
+    fwd = torch.compile(own, mode=compile_mode) if compile else own
     return make_train_step(model, opt, batcher, DiffusionScheduler(), cfg,
                            torch.Generator(device=device).manual_seed(0), ema=ema, forward=fwd), model
 
 
+def slots_per_step(batcher: WindowBatcher, batch: int, pack_tokens: int, draws: int = 20) -> float:
+    """Mean token slots the model runs per step: B x (max_frames + 1) padded, R x L packed."""
+    if not pack_tokens:
+        return float(batch * (batcher.max_frames + 1))
+    rng = np.random.default_rng(1)
+    return float(np.mean([batcher.sample_packed(batch, pack_tokens, rng)[0].shape[0] * pack_tokens
+                          for _ in range(draws)]))
+
+
 def train_speed(arch: DenoiserConfig, state: dict | None, batcher: WindowBatcher, batch: int, steps: int,
-                warmup: int, compile: bool, baseline: bool, compile_mode: str = "default") -> dict:
+                warmup: int, compile: bool, baseline: bool, compile_mode: str = "default",
+                pack_tokens: int = 0) -> dict:
     """Steps/s of the training step at ``batch`` windows (``warmup`` untimed steps first)."""
     device = batcher.device
-    step_fn, model = build_step(arch, state, batcher, batch, warmup + steps, compile, baseline, compile_mode)
+    step_fn, model = build_step(arch, state, batcher, batch, warmup + steps, compile, baseline, compile_mode,
+                                pack_tokens)
     if device.type == "cuda":
         torch.cuda.reset_peak_memory_stats(device)
     t0 = time.perf_counter()
@@ -94,8 +108,10 @@ def train_speed(arch: DenoiserConfig, state: dict | None, batcher: WindowBatcher
         loss = step_fn(i)
     _sync(device)
     rate = steps / (time.perf_counter() - t1)
-    res = {"path": "baseline" if baseline else "current", "compile": compile_mode if compile else False, "batch": batch,
+    res = {"path": "baseline" if baseline else ("packed" if pack_tokens else "current"),
+           "compile": compile_mode if compile else False, "batch": batch,
            "steps_per_s": round(rate, 2), "windows_per_s": round(rate * batch, 1),
+           "slots_per_step": round(slots_per_step(batcher, batch, pack_tokens)),
            "warmup_s": round(t1 - t0, 1), "final_loss": round(float(loss), 4)}
     if device.type == "cuda":
         res["peak_gib"] = round(torch.cuda.max_memory_allocated(device) / 2 ** 30, 2)
@@ -195,8 +211,11 @@ def main() -> None:
     p.add_argument("--compile-mode", default="default",
                    choices=["default", "reduce-overhead", "max-autotune", "max-autotune-no-cudagraphs"],
                    help="torch.compile mode of the compiled runs")
+    p.add_argument("--pack", choices=["off", "on", "both"], default="both",
+                   help="pack the windows into rows (train-diffusion --pack-tokens) instead of padding")
+    p.add_argument("--pack-tokens", type=int, default=256, help="tokens per packed row")
     p.add_argument("--baseline", action="store_true", help="also time the step before the speed work")
-    p.add_argument("--steps", type=int, default=100, help="timed training steps per setting")
+    p.add_argument("--steps", type=int, default=50, help="timed training steps per setting")
     p.add_argument("--warmup", type=int, default=10, help="untimed steps first (compilation happens here)")
     p.add_argument("--no-sample", action="store_true", help="skip the sampling times")
     p.add_argument("--quick", action="store_true", help="3 steps at batch 8, eager only, one sampling time (CPU)")
@@ -235,14 +254,17 @@ def main() -> None:
             print(table)
         return
     print(f"{name}, torch {torch.__version__}; {steps} timed steps after {warmup} warmup steps")
-    print(f"{'path':>8} {'compile':>15} {'batch':>5} {'steps/s':>8} {'windows/s':>10} {'warmup s':>8} {'peak GiB':>8}")
-    for baseline in ([True, False] if args.baseline else [False]):
-        for compile in ([False] if baseline else compiles):
-            for b in batches:
-                r = train_speed(arch, state, batcher, b, steps, warmup, compile, baseline, args.compile_mode)
-                res["train"].append(r)
-                print(f"{r['path']:>8} {str(r['compile']):>15} {b:>5} {r['steps_per_s']:>8.2f} {r['windows_per_s']:>10.1f} "
-                      f"{r['warmup_s']:>8.1f} {r.get('peak_gib', float('nan')):>8.2f}", flush=True)
+    packs = [0] if args.quick and args.pack == "off" else {"off": [0], "on": [args.pack_tokens],
+                                                           "both": [0, args.pack_tokens]}[args.pack]
+    print(f"{'path':>8} {'compile':>15} {'batch':>5} {'steps/s':>8} {'windows/s':>10} {'slots/step':>10} "
+          f"{'warmup s':>8} {'peak GiB':>8}")
+    runs = ([(True, False, 0)] if args.baseline else []) + [(False, c, k) for k in packs for c in compiles]
+    for baseline, compile, pack in runs:
+        for b in batches:
+            r = train_speed(arch, state, batcher, b, steps, warmup, compile, baseline, args.compile_mode, pack)
+            res["train"].append(r)
+            print(f"{r['path']:>8} {str(r['compile']):>15} {b:>5} {r['steps_per_s']:>8.2f} {r['windows_per_s']:>10.1f} "
+                  f"{r['slots_per_step']:>10} {r['warmup_s']:>8.1f} {r.get('peak_gib', float('nan')):>8.2f}", flush=True)
     if not args.no_sample:
         model = MotionDenoiser(arch).to(device)
         if state is not None:

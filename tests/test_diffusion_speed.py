@@ -115,12 +115,15 @@ def test_optimizer_paths_agree_and_survive_resume():
 _HOST_READS = ("item", "cpu", "numpy", "tolist", "__bool__", "__float__", "__int__", "__index__")
 
 
-def test_training_step_reads_nothing_back(monkeypatch):
+@pytest.mark.parametrize("pack_tokens", [0, 32])
+def test_training_step_reads_nothing_back(monkeypatch, pack_tokens):
     """Every Tensor -> host read inside one step raises, except the range checks that run on CPU only.
 
-    The optimizer is AdamW(fused=True), the CUDA path (its step counters live on the device).
+    The optimizer is AdamW(fused=True), the CUDA path (its step counters live on the device). The
+    packed batches are drawn on the host by design and sent to the device: no read back either.
     """
     cfg, batcher, model = _setup()
+    cfg = TrainConfig(**{**cfg.__dict__, "pack_tokens": pack_tokens})
     opt = torch.optim.AdamW(model.parameters(), lr=1e-3, fused=True)
     step = make_train_step(model, opt, batcher, DiffusionScheduler(), cfg, torch.Generator().manual_seed(0),
                            ema=copy.deepcopy(model).requires_grad_(False))
@@ -181,3 +184,59 @@ def test_shipped_weights_give_the_same_outputs():
     with torch.no_grad():
         new, ref = m(x, t, cond, mask), _reference_forward(m, x, t, cond, mask)
     assert torch.allclose(new[mask], ref[mask], atol=1e-4, rtol=1e-4), (new - ref)[mask].abs().max()
+
+
+def _unpack(packed, layout, B, T):
+    """(R, L, D) frame slots -> (B, T, D) windows and their (B, T) mask."""
+    seg, pos = layout.segment, layout.position
+    out = torch.zeros(B, T, packed.shape[-1], dtype=packed.dtype)
+    sel = layout.is_frame
+    out[seg[sel], pos[sel] - 1] = packed[sel]
+    mask = torch.zeros(B, T, dtype=torch.bool)
+    mask[seg[sel], pos[sel] - 1] = True
+    return out, mask
+
+
+def test_packed_batches_and_forward_equal_the_padded_ones():
+    import numpy as np
+
+    corpus = synthetic_corpus(num_clips=8, frames=(3, 40), text_dim=16, num_actions=3, seed=1)
+    batcher = WindowBatcher(corpus, SMALL.max_frames, 8, "cpu")
+    B = 12
+    x0, layout, cond = batcher.sample_packed(B, 32, np.random.default_rng(0), row_multiple=4)
+    R, L, _ = x0.shape
+    assert L == 32 and R % 4 == 0 and cond.action.shape == (B,) and cond.text_emb.shape == (B, 16)
+    assert bool((layout.is_cond.sum(1) >= 2).any())  # rows shared by windows: attention must keep them apart
+    # Every window is one condition token then its frames, contiguous in one row; windows do not overlap.
+    win, mask = _unpack(x0, layout, B, SMALL.max_frames)
+    lengths = mask.sum(1)
+    assert bool(mask.any(1).all()) and int(lengths.max()) <= SMALL.max_frames
+    assert int(layout.is_cond.sum()) == B and int(layout.is_frame.sum()) == int(lengths.sum())
+    assert torch.equal(mask, lengths_to_mask(lengths, SMALL.max_frames))  # frames 1..n, none missing
+    assert torch.all(x0[~layout.is_frame] == 0)
+    for i in range(B):  # a contiguous normalised piece of a clip of its action
+        n = int(lengths[i])
+        clips = [c for c, a in zip(corpus.features, corpus.actions) if a == int(cond.action[i])]
+        assert any(np.allclose(c[s:s + n], win[i, :n].numpy(), atol=1e-6) for c in clips for s in range(len(c) - n + 1))
+    # The packed forward equals the padded forward on each window (eval and train mode without dropout).
+    torch.manual_seed(0)
+    m = MotionDenoiser(SMALL)
+    t = torch.randint(0, 1000, (B,), generator=torch.Generator().manual_seed(1))
+    for train_mode in (False, True):
+        m.train(train_mode)
+        got, _ = _unpack(m.forward_packed(x0, t, cond, layout), layout, B, SMALL.max_frames)
+        want = m(win, t, cond, mask)
+        assert torch.allclose(got[mask], want[mask], atol=1e-5), (got - want)[mask].abs().max()
+    with pytest.raises(ValueError, match="row_tokens"):
+        batcher.sample_packed(B, SMALL.max_frames, np.random.default_rng(0))
+
+
+def test_packed_training_step_runs_and_learns():
+    cfg, batcher, model = _setup(batch=8)
+    cfg = TrainConfig(**{**cfg.__dict__, "pack_tokens": 32})
+    opt = make_optimizer(model, cfg, "cpu")
+    step = make_train_step(model, opt, batcher, DiffusionScheduler(), cfg, torch.Generator().manual_seed(0))
+    losses = torch.stack([step(i) for i in range(10)])
+    assert torch.isfinite(losses).all() and float(losses[-3:].mean()) < float(losses[:3].mean())
+    with pytest.raises(ValueError, match="pack_tokens"):
+        TrainConfig(pack_tokens=100)

@@ -28,6 +28,9 @@ def register(sub) -> None:
     p.add_argument("--compile-mode", default="default",
                    choices=["default", "reduce-overhead", "max-autotune", "max-autotune-no-cudagraphs"],
                    help="torch.compile mode with --compile (reduce-overhead: CUDA graphs)")
+    p.add_argument("--pack-tokens", type=int, default=0,
+                   help="pack the windows into rows of this many tokens instead of padding each to 196 frames "
+                        "(256 suits the default model; 0 = off)")
     p.add_argument("--no-text", action="store_true", help="train without text conditioning")
     p.add_argument("--no-actions", action="store_true", help="train without action labels")
     p.add_argument("--layers", type=int, default=8, help="transformer layers")
@@ -51,6 +54,7 @@ def run(args: argparse.Namespace) -> int:
         corpus=args.corpus, out=args.out, steps=args.steps, batch_size=args.batch_size, lr=args.lr,
         warmup_steps=args.warmup_steps, ema_decay=args.ema_decay, cpu_threads=args.threads, max_minutes=args.max_minutes, ckpt_every=args.ckpt_every,
         val_every=args.val_every, device=args.device, amp=not args.no_amp, compile=args.compile, compile_mode=args.compile_mode,
+        pack_tokens=args.pack_tokens,
         use_text=not args.no_text, use_actions=not args.no_actions, seed=args.seed, resume=not args.no_resume,
         progress=not args.no_progress,
         denoiser=DenoiserConfig(layers=args.layers, width=args.width, heads=args.heads, ff_width=args.ff_width),

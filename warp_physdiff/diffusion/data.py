@@ -27,7 +27,7 @@ import numpy as np
 import torch
 
 from ..fileio import atomic_path
-from .denoiser import Condition, lengths_to_mask
+from .denoiser import Condition, PackedLayout, lengths_to_mask
 
 __all__ = ["FeatureCorpus", "load_corpus", "embed_captions", "pack_corpus", "WindowBatcher", "synthetic_corpus",
            "TEXT_EMB_FILE", "TEXT_INDEX_FILE"]
@@ -303,6 +303,8 @@ class WindowBatcher:
         self.clip_len = torch.from_numpy(lens).to(self.device)
         self.clip_start = torch.from_numpy(np.concatenate([[0], np.cumsum(lens)[:-1]])).to(self.device)
         self.num_clips = len(lens)
+        self._host_len, self._host_start = lens, np.concatenate([[0], np.cumsum(lens)[:-1]]).astype(np.int64)
+        self._host_actions = corpus.actions.astype(np.int64) if use_actions else None
         self.actions = torch.from_numpy(corpus.actions).to(self.device) if use_actions else None
         self.text_emb = None
         if use_text:
@@ -315,6 +317,7 @@ class WindowBatcher:
             self.text_emb = torch.from_numpy(corpus.text_emb).to(self.device)
             self.caption_table = torch.from_numpy(table).to(self.device)
             self.caption_count = torch.from_numpy(ncap).to(self.device)
+            self._host_captions, self._host_ncap = table, ncap
 
     def sample(self, batch_size: int, generator: torch.Generator | None = None):
         """Draw a batch.
@@ -347,6 +350,78 @@ class WindowBatcher:
             cond.text_emb = self.text_emb[self.caption_table[clip, pick]]
             cond.text_mask = n > 0
         return x0, mask, cond
+
+    def sample_packed(self, batch_size: int, row_tokens: int, rng: np.random.Generator, row_multiple: int = 8):
+        """Draw a batch of windows (the distribution of :meth:`sample`) packed into rows of tokens.
+
+        The draw and the packing (first fit, longest window first) run on the host with ``rng``;
+        one copy of the slot indices goes to the device (asynchronously from pinned memory on CUDA),
+        where the frames are gathered. Each window takes ``length + 1`` slots (its condition token
+        and its frames).
+
+        Args:
+            batch_size: windows B.
+            row_tokens: slots per row L (at least ``max_frames + 1``; 256 suits max_frames 196).
+            rng: numpy generator of the draw.
+            row_multiple: the number of rows R is rounded up to a multiple of this (fewer distinct
+                shapes for torch.compile and CUDA graphs).
+
+        Returns:
+            ``(x0, layout, cond)``: x0 (R, L, D) normalised features on frame slots (zero elsewhere),
+            the :class:`~warp_physdiff.diffusion.denoiser.PackedLayout`, and the windows' full
+            :class:`Condition` (B, no dropout).
+        """
+        if row_tokens < self.max_frames + 1:
+            raise ValueError(f"row_tokens: expected at least max_frames + 1 = {self.max_frames + 1}, got {row_tokens}")
+        if batch_size < 1 or row_multiple < 1:
+            raise ValueError(f"batch_size, row_multiple: expected positive integers, got {batch_size}, {row_multiple}")
+        B, L = int(batch_size), int(row_tokens)
+        clip = np.minimum((rng.random(B) * self.num_clips).astype(np.int64), self.num_clips - 1)
+        T = self._host_len[clip]
+        hi, lo = np.minimum(T, self.max_frames), np.minimum(T, self.min_frames)
+        length = lo + np.minimum((rng.random(B) * (hi - lo + 1)).astype(np.int64), hi - lo)
+        start = np.minimum((rng.random(B) * (T - length + 1)).astype(np.int64), T - length)
+        need = length + 1
+        # First fit, longest window first (1 ms for 256 windows, 4 ms for 1024 on a slow shared core).
+        row_of, off_of, free = np.empty(B, np.int64), np.empty(B, np.int64), np.empty(B, np.int64)
+        rows = 0
+        for i in np.argsort(-need, kind="stable"):
+            fits = np.flatnonzero(free[:rows] >= need[i])
+            r = int(fits[0]) if len(fits) else rows
+            if r == rows:
+                free[rows] = L
+                rows += 1
+            row_of[i], off_of[i] = r, L - free[r]
+            free[r] -= need[i]
+        R = -(-rows // row_multiple) * row_multiple
+        first = np.cumsum(need) - need
+        win = np.repeat(np.arange(B), need)
+        local = np.arange(int(need.sum())) - first[win]
+        slot_row, slot_col = row_of[win], off_of[win] + local
+        host = np.zeros((3, R, L), np.int64)
+        host[0].fill(-1)
+        host[0, slot_row, slot_col] = win
+        host[1, slot_row, slot_col] = local
+        host[2, slot_row, slot_col] = np.where(local > 0, self._host_start[clip][win] + start[win] + local - 1, 0)
+        per_window = [clip]
+        if self.text_emb is not None:
+            n = self._host_ncap[clip]
+            pick = np.minimum((rng.random(B) * np.maximum(n, 1)).astype(np.int64), np.maximum(n - 1, 0))
+            per_window += [self._host_captions[clip, pick], (n > 0).astype(np.int64)]
+        dev = self.device
+        idx = torch.from_numpy(host)
+        win_t = torch.from_numpy(np.stack(per_window))
+        if dev.type == "cuda":
+            idx, win_t = idx.pin_memory().to(dev, non_blocking=True), win_t.pin_memory().to(dev, non_blocking=True)
+        layout = PackedLayout.from_segments(idx[0], idx[1])
+        x0 = self.frames[idx[2]] * layout.is_frame[..., None]
+        cond = Condition()
+        if self.actions is not None:
+            cond.action = self.actions[win_t[0]]
+        if self.text_emb is not None:
+            cond.text_emb = self.text_emb[win_t[1]]
+            cond.text_mask = win_t[2].bool()
+        return x0, layout, cond
 
 
 def synthetic_corpus(num_clips: int = 64, frames: tuple[int, int] = (40, 300), dim: int = 263,

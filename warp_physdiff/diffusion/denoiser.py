@@ -25,7 +25,7 @@ import torch
 import torch.nn.functional as F
 from torch import nn
 
-__all__ = ["DenoiserConfig", "Condition", "MotionDenoiser", "lengths_to_mask", "attention_bias",
+__all__ = ["DenoiserConfig", "Condition", "MotionDenoiser", "PackedLayout", "lengths_to_mask", "attention_bias",
            "encoder_layer_forward"]
 
 
@@ -132,6 +132,44 @@ class Condition:
             action=both(a.action, b.action, "action"),
             action_mask=masks(a.action, a.action_mask, b.action_mask, na),
         )
+
+
+@dataclass
+class PackedLayout:
+    """Where the windows of a packed batch sit in its (R, L) token rows (:meth:`MotionDenoiser.forward_packed`).
+
+    Each window of n frames takes n + 1 consecutive slots of one row: its condition token, then its
+    frames; the rest of a row is empty. Attention stays within a window.
+
+    Attributes:
+        segment: (R, L) int64 index of the window (0..B-1) each slot belongs to, -1 on empty slots.
+        position: (R, L) int64 position in the window: 0 on the condition token, 1..n on the frames
+            (0 on empty slots).
+        is_cond: (R, L) bool, True on condition tokens.
+        is_frame: (R, L) bool, True on frame tokens (the slots the loss counts).
+    """
+
+    segment: torch.Tensor
+    position: torch.Tensor
+    is_cond: torch.Tensor
+    is_frame: torch.Tensor
+
+    @staticmethod
+    def from_segments(segment: torch.Tensor, position: torch.Tensor) -> "PackedLayout":
+        """The layout from ``segment`` and ``position`` alone (a window's slot 0 is its condition token)."""
+        used = segment >= 0
+        return PackedLayout(segment, position, used & (position == 0), used & (position > 0))
+
+    def attention_bias(self, dtype: torch.dtype) -> torch.Tensor:
+        """(R, 1, L, L) additive mask of ``dtype``: 0 between slots of the same window, -inf elsewhere
+        (empty slots attend to the empty slots of their row, so no softmax row is all -inf). The
+        storage is padded to a multiple of 8 keys, as in :func:`attention_bias`."""
+        R, L = self.segment.shape
+        width = -(-L // 8) * 8
+        bias = torch.zeros(R, 1, L, width, dtype=dtype, device=self.segment.device)
+        other = self.segment[:, :, None] != self.segment[:, None, :]
+        bias[..., :L].masked_fill_(other[:, None], float("-inf"))
+        return bias[..., :L]
 
 
 def lengths_to_mask(lengths: torch.Tensor, max_frames: int) -> torch.Tensor:
@@ -283,3 +321,43 @@ class MotionDenoiser(nn.Module):
         for layer in self.encoder.layers:
             h = encoder_layer_forward(layer, h, bias)
         return self.output_proj(self.final_norm(h[:, 1:]))
+
+    def forward_packed(self, x: torch.Tensor, timesteps: torch.Tensor, cond: Condition,
+                       layout: PackedLayout) -> torch.Tensor:
+        """Predict x0 for B windows packed into R rows of L token slots (no padding to ``max_frames``).
+
+        The same function as :meth:`forward` on each window (up to float rounding): the condition
+        token, sinusoidal positions restarting at each window, attention within each window.
+
+        Args:
+            x: (R, L, feature_dim) noisy normalised features on the frame slots (other slots ignored).
+            timesteps: (B,) int64 training-chain timestep of each window.
+            cond: the :class:`Condition` of the B windows.
+            layout: the :class:`PackedLayout` (windows of at most ``max_frames`` frames).
+
+        Returns:
+            (R, L, feature_dim) predicted x0 on the frame slots (other slots unspecified).
+        """
+        c = self.config
+        if x.ndim != 3 or x.shape[2] != c.feature_dim:
+            raise ValueError(f"x: expected shape (R, L, {c.feature_dim}), got {tuple(x.shape)}")
+        R, L, _ = x.shape
+        if layout.segment.shape != (R, L) or layout.position.shape != (R, L):
+            raise ValueError(f"layout: expected segment and position of shape ({R}, {L}), got "
+                             f"{tuple(layout.segment.shape)} and {tuple(layout.position.shape)}")
+        t = torch.as_tensor(timesteps, device=x.device).long()
+        B = t.shape[0] if t.ndim == 1 else -1
+        nb = cond.batch_size()
+        if t.ndim != 1 or (nb is not None and nb != B):
+            raise ValueError(f"timesteps, cond: expected one timestep and one condition per window, got "
+                             f"timesteps of shape {tuple(t.shape)} and a condition of batch size {nb}")
+        emb = self.time_mlp(_sinusoid(t, c.width)) + self.condition_embedding(cond, B, x.device)
+        seg = layout.segment.clamp_min(0)
+        tokens = torch.where(layout.is_cond[..., None], emb[seg].to(x.dtype), self.input_proj(x).to(x.dtype))
+        tokens = self.input_dropout(tokens + self.pos_enc[layout.position].to(tokens.dtype))
+        dev = x.device.type
+        bias = layout.attention_bias(torch.get_autocast_dtype(dev) if torch.is_autocast_enabled(dev) else tokens.dtype)
+        h = tokens
+        for layer in self.encoder.layers:
+            h = encoder_layer_forward(layer, h, bias)
+        return self.output_proj(self.final_norm(h))

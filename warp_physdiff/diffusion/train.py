@@ -17,6 +17,7 @@ import time
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
 
+import numpy as np
 import torch
 from torch.profiler import record_function
 from tqdm.auto import tqdm
@@ -61,6 +62,8 @@ class TrainConfig:
     """Condition on action labels (the corpus's content names)."""
     min_frames: int = 40
     """Shortest random window in frames (2 s at 20 fps)."""
+    pack_tokens: int = 0
+    """Pack the windows into rows of this many tokens (at least max_frames + 1; 256 for 196) instead of padding each to max_frames (0 = off)."""
     val_every: int = 1000
     """Steps between validation losses on a fixed val batch (0 = off)."""
     log_every: int = 100
@@ -103,6 +106,9 @@ class TrainConfig:
         if self.compile_mode not in ("default", "reduce-overhead", "max-autotune", "max-autotune-no-cudagraphs"):
             raise ValueError(f"compile_mode: expected 'default', 'reduce-overhead', 'max-autotune' or "
                              f"'max-autotune-no-cudagraphs', got {self.compile_mode!r}")
+        if self.pack_tokens and self.pack_tokens < self.denoiser.max_frames + 1:
+            raise ValueError(f"pack_tokens: expected 0 or at least max_frames + 1 = {self.denoiser.max_frames + 1}, "
+                             f"got {self.pack_tokens}")
         if self.max_minutes < 0:
             raise ValueError(f"max_minutes: expected a number >= 0, got {self.max_minutes}")
 
@@ -202,7 +208,7 @@ def _set_optimizer_path(opt: torch.optim.Optimizer, fused: bool) -> None:
 
 def make_train_step(model: torch.nn.Module, opt: torch.optim.Optimizer, batcher: WindowBatcher,
                     scheduler: DiffusionScheduler, cfg: TrainConfig, generator: torch.Generator,
-                    ema: torch.nn.Module | None = None, forward=None):
+                    ema: torch.nn.Module | None = None, forward=None, host_rng: np.random.Generator | None = None):
     """The training step of :func:`train_denoiser`, as a function ``step_fn(step) -> loss``.
 
     Args:
@@ -213,7 +219,10 @@ def make_train_step(model: torch.nn.Module, opt: torch.optim.Optimizer, batcher:
         cfg: batch size, learning-rate schedule, condition dropout, clipping, EMA decay, autocast.
         generator: torch generator on the batcher's device (batches, dropout, timesteps, noise).
         ema: the EMA copy of ``model`` updated after each step (None = no EMA).
-        forward: what to call for the model's forward (``torch.compile(model)``; None = ``model``).
+        forward: what to call for the model's forward (``torch.compile(model)``, or of
+            ``model.forward_packed`` with ``cfg.pack_tokens``; None = the model's own).
+        host_rng: numpy generator of the packed batches' draw (``cfg.pack_tokens``; None = seeded
+            with ``cfg.seed``).
 
     Returns:
         ``step_fn(step: int) -> torch.Tensor``: one optimisation step at global step ``step``
@@ -225,7 +234,9 @@ def make_train_step(model: torch.nn.Module, opt: torch.optim.Optimizer, batcher:
     """
     device = batcher.device
     use_amp = cfg.amp and device.type == "cuda"
-    fwd = forward if forward is not None else model
+    packed = cfg.pack_tokens > 0
+    fwd = forward if forward is not None else (model.forward_packed if packed else model)
+    rng = host_rng if host_rng is not None else np.random.default_rng(cfg.seed)
     params = [p for p in model.parameters()]
     ema_params = list(ema.parameters()) if ema is not None else []
 
@@ -234,12 +245,21 @@ def make_train_step(model: torch.nn.Module, opt: torch.optim.Optimizer, batcher:
         for g in opt.param_groups:
             g["lr"] = lr
         with record_function("train.batch"):
-            x0, mask, cond = batcher.sample(cfg.batch_size, generator)
+            if packed:
+                x0, mask, cond = batcher.sample_packed(cfg.batch_size, cfg.pack_tokens, rng)
+                layout, mask = mask, mask.is_frame
+            else:
+                x0, mask, cond = batcher.sample(cfg.batch_size, generator)
             cond = _condition_dropout(cond, cfg.batch_size, cfg, generator, device)
             t = scheduler.sample_timesteps(cfg.batch_size, device, generator)
             noise = torch.randn(x0.shape, generator=generator, device=device)
+            if packed:  # each slot noised at its window's timestep
+                xt = scheduler.add_noise(x0.flatten(0, 1), noise.flatten(0, 1),
+                                         t[layout.segment.clamp_min(0)].flatten()).view_as(x0)
+            else:
+                xt = scheduler.add_noise(x0, noise, t)
         with record_function("train.forward"), torch.autocast(device.type, torch.bfloat16, enabled=use_amp):
-            pred = fwd(scheduler.add_noise(x0, noise, t), t, cond, mask)
+            pred = fwd(xt, t, cond, layout) if packed else fwd(xt, t, cond, mask)
             loss = masked_mse(pred, x0, mask)
         with record_function("train.backward"):
             opt.zero_grad(set_to_none=True)
@@ -320,7 +340,8 @@ def train_denoiser(cfg: TrainConfig) -> TrainResult:
                 "model": model.state_dict(), "ema": ema.state_dict(), "optimizer": opt.state_dict(),
                 "step": step, "train": asdict(cfg)}
 
-    fwd = torch.compile(model, mode=cfg.compile_mode) if cfg.compile else model
+    own = model.forward_packed if cfg.pack_tokens else model
+    fwd = torch.compile(own, mode=cfg.compile_mode) if cfg.compile else own
     use_amp = cfg.amp and device.type == "cuda"
     writer = _ScalarLog(out)
     if val is not None:
@@ -339,7 +360,8 @@ def train_denoiser(cfg: TrainConfig) -> TrainResult:
     running, n_running, last_loss, last_val = 0.0, 0, float("nan"), float("nan")
     bar = tqdm(total=cfg.steps, initial=step, desc="train", disable=not cfg.progress)
     model.train()
-    train_step = make_train_step(model, opt, batcher, scheduler, cfg, gen, ema=ema, forward=fwd)
+    train_step = make_train_step(model, opt, batcher, scheduler, cfg, gen, ema=ema, forward=fwd,
+                                 host_rng=np.random.default_rng(cfg.seed + step))
     try:
         while step < cfg.steps:
             if cfg.max_minutes and time.time() - t0 > 60 * cfg.max_minutes:
