@@ -240,3 +240,34 @@ def test_packed_training_step_runs_and_learns():
     assert torch.isfinite(losses).all() and float(losses[-3:].mean()) < float(losses[:3].mean())
     with pytest.raises(ValueError, match="pack_tokens"):
         TrainConfig(pack_tokens=100)
+
+
+def test_compile_captures_the_packed_forward():
+    import numpy as np
+
+    torch._dynamo.reset()
+    torch.manual_seed(0)
+    m = MotionDenoiser(SMALL).train()
+    batcher = WindowBatcher(synthetic_corpus(num_clips=8, frames=(3, 40), text_dim=16, num_actions=3), 24, 8, "cpu")
+    x0, layout, cond = batcher.sample_packed(6, 32, np.random.default_rng(0))
+    t = torch.arange(6) * 100
+    out = torch.compile(m.forward_packed, backend="aot_eager", fullgraph=True)(x0, t, cond, layout)
+    assert torch.allclose(out[layout.is_frame], m.forward_packed(x0, t, cond, layout)[layout.is_frame], atol=1e-5)
+
+
+def test_train_denoiser_packed_end_to_end(tmp_path):
+    from diffusion_corpus import write_corpus
+
+    from warp_physdiff.diffusion.checkpoint import read_checkpoint
+    from warp_physdiff.diffusion.train import train_denoiser
+
+    root = write_corpus(tmp_path / "c", frames=(20, 60))
+    tiny = DenoiserConfig(max_frames=40, width=32, layers=1, heads=2, ff_width=64, dropout=0.0)
+    kw = dict(corpus=str(root), out=str(tmp_path / "run"), batch_size=8, lr=2e-3, warmup_steps=5, min_frames=10,
+              val_every=10, log_every=10, ckpt_every=10_000, progress=False, denoiser=tiny, pack_tokens=64)
+    res = train_denoiser(TrainConfig(steps=20, **kw))
+    assert res.step == 20 and res.loss == res.loss and res.val_loss == res.val_loss
+    again = train_denoiser(TrainConfig(steps=25, **kw))  # resumes
+    assert again.step == 25 and again.steps_this_run == 5
+    data = read_checkpoint(again.checkpoint)
+    assert data["step"] == 25 and data["train"]["pack_tokens"] == 64

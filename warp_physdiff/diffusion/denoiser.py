@@ -163,9 +163,9 @@ class PackedLayout:
     def attention_bias(self, dtype: torch.dtype) -> torch.Tensor:
         """(R, 1, L, L) additive mask of ``dtype``: 0 between slots of the same window, -inf elsewhere
         (empty slots attend to the empty slots of their row, so no softmax row is all -inf). The
-        storage is padded to a multiple of 8 keys, as in :func:`attention_bias`."""
+        storage is padded to a multiple of 16 keys, as in :func:`attention_bias`."""
         R, L = self.segment.shape
-        width = -(-L // 8) * 8
+        width = -(-L // 16) * 16
         bias = torch.zeros(R, 1, L, width, dtype=dtype, device=self.segment.device)
         other = self.segment[:, :, None] != self.segment[:, None, :]
         bias[..., :L].masked_fill_(other[:, None], float("-inf"))
@@ -187,11 +187,11 @@ def attention_bias(pad: torch.Tensor, dtype: torch.dtype) -> torch.Tensor:
 
     Returns:
         (B, 1, 1, S) tensor of ``dtype``: 0 on kept keys, -inf on padded ones. Its storage is
-        padded to a multiple of 8 keys so that the memory-efficient attention kernel (which wants
-        16-byte-aligned mask rows) takes it without copying.
+        padded to a multiple of 16 keys so that the memory-efficient attention kernel (which wants
+        mask strides in multiples of 8 elements) takes it without padding a copy.
     """
     B, S = pad.shape
-    width = -(-S // 8) * 8
+    width = -(-S // 16) * 16
     bias = torch.zeros(B, 1, 1, width, dtype=dtype, device=pad.device)
     bias[..., :S].masked_fill_(pad[:, None, None, :], float("-inf"))
     return bias[..., :S]
