@@ -4,6 +4,7 @@ a training step reads nothing back to the host, and torch.compile captures the m
 from __future__ import annotations
 
 import copy
+import shutil
 import traceback
 
 import pytest
@@ -12,7 +13,8 @@ import torch
 from warp_physdiff.diffusion.data import WindowBatcher, synthetic_corpus
 from warp_physdiff.diffusion.denoiser import Condition, DenoiserConfig, MotionDenoiser, _sinusoid, lengths_to_mask
 from warp_physdiff.diffusion.scheduler import DiffusionScheduler
-from warp_physdiff.diffusion.train import (TrainConfig, _set_optimizer_path, make_optimizer, make_train_step)
+from warp_physdiff.diffusion.train import (TrainConfig, _param_groups, _set_optimizer_path, make_optimizer,
+                                           make_train_step)
 
 SMALL = DenoiserConfig(max_frames=24, width=32, layers=2, heads=4, ff_width=64, dropout=0.0, text_dim=16,
                        num_actions=3)
@@ -90,10 +92,8 @@ def test_optimizer_paths_agree_and_survive_resume():
     opt = make_optimizer(model, cfg, "cpu")
     assert all(g["foreach"] is True for g in opt.param_groups)
     ref_model = copy.deepcopy(model)
-    ref_opt = torch.optim.AdamW([{"params": [p for p, q in zip(ref_model.parameters(), model.parameters())
-                                             if any(q is r for r in g["params"])],
-                                  "weight_decay": g["weight_decay"]} for g in opt.param_groups],
-                                lr=cfg.lr, betas=(0.9, 0.999), foreach=False)
+    ref_opt = torch.optim.AdamW(_param_groups(ref_model, cfg.weight_decay), lr=cfg.lr, betas=(0.9, 0.999),
+                                foreach=False)  # the per-parameter loop, PyTorch's CPU default before
     losses = []
     for m, o in ((model, opt), (ref_model, ref_opt)):
         step = make_train_step(m, o, batcher, DiffusionScheduler(), cfg, torch.Generator().manual_seed(3),
@@ -108,8 +108,18 @@ def test_optimizer_paths_agree_and_survive_resume():
     assert all(g["foreach"] is False for g in opt2.param_groups)  # load_state_dict restores saved flags ...
     _set_optimizer_path(opt2, fused=False)
     assert all(g["foreach"] is True and g["fused"] is None for g in opt2.param_groups)  # ... so we set them again
-    _set_optimizer_path(opt2, fused=True)
-    assert all(g["fused"] is True and g["foreach"] is None for g in opt2.param_groups)
+    # ... and into the fused one (the CUDA path), continuing the same trajectory as the old optimizer.
+    fused_model = copy.deepcopy(ref_model)
+    opt3 = torch.optim.AdamW(_param_groups(fused_model, cfg.weight_decay), lr=cfg.lr, fused=True)
+    opt3.load_state_dict(copy.deepcopy(ref_opt.state_dict()))  # as read from a file: no shared tensors
+    _set_optimizer_path(opt3, fused=True)
+    assert all(g["fused"] is True and g["foreach"] is None for g in opt3.param_groups)
+    assert all(s["step"].dtype == torch.float32 and int(s["step"]) == 4 for s in opt3.state.values())
+    for m, o in ((ref_model, ref_opt), (fused_model, opt3)):
+        step = make_train_step(m, o, batcher, DiffusionScheduler(), cfg, torch.Generator().manual_seed(9))
+        step(4)
+    for p, q in zip(ref_model.parameters(), fused_model.parameters()):
+        assert torch.allclose(p, q, atol=1e-6)
 
 
 _HOST_READS = ("item", "cpu", "numpy", "tolist", "__bool__", "__float__", "__int__", "__index__")
@@ -271,3 +281,52 @@ def test_train_denoiser_packed_end_to_end(tmp_path):
     assert again.step == 25 and again.steps_this_run == 5
     data = read_checkpoint(again.checkpoint)
     assert data["step"] == 25 and data["train"]["pack_tokens"] == 64
+
+
+@pytest.mark.slow
+@pytest.mark.skipif(shutil.which("c++") is None and shutil.which("g++") is None, reason="inductor needs a C++ compiler")
+def test_inductor_compile_on_cpu():
+    """--compile's real backend (inductor) on a tiny model: outputs and gradients equal eager mode
+    (about 30 s of compilation on a shared core)."""
+    torch._dynamo.reset()
+    torch.manual_seed(0)
+    m = MotionDenoiser(SMALL).train()
+    x, t, cond, mask = _inputs()
+    out = torch.compile(m, fullgraph=True)(x, t, cond, mask)
+    ref = m(x, t, cond, mask)
+    assert torch.allclose(out[mask], ref[mask], atol=1e-5)
+    ga = torch.autograd.grad(out[mask].square().sum(), list(m.parameters()))
+    gb = torch.autograd.grad(ref[mask].square().sum(), list(m.parameters()))
+    assert all(torch.allclose(a, b, atol=1e-3, rtol=1e-3) for a, b in zip(ga, gb))
+    torch._dynamo.reset()
+
+
+@pytest.mark.cuda
+@pytest.mark.skipif(not torch.cuda.is_available(), reason="needs a CUDA device")
+@pytest.mark.parametrize("pack_tokens", [0, 32])
+def test_cuda_compiled_fused_step(pack_tokens):
+    """On CUDA: the fused optimizer, bf16 autocast and the compiled forward train (padded and packed),
+    and the compiled forward equals eager mode to bf16 rounding."""
+    torch._dynamo.reset()
+    corpus = synthetic_corpus(num_clips=8, frames=(10, 40), text_dim=16, num_actions=3)
+    cfg = TrainConfig(corpus="synthetic", batch_size=16, warmup_steps=2, steps=20, lr=1e-3, min_frames=8,
+                      denoiser=SMALL, pack_tokens=pack_tokens, compile=True)
+    batcher = WindowBatcher(corpus, SMALL.max_frames, cfg.min_frames, "cuda")
+    torch.manual_seed(0)
+    model = MotionDenoiser(SMALL).cuda().train()
+    opt = make_optimizer(model, cfg, "cuda")
+    assert all(g["fused"] for g in opt.param_groups)
+    fwd = torch.compile(model.forward_packed if pack_tokens else model)
+    step = make_train_step(model, opt, batcher, DiffusionScheduler(), cfg, torch.Generator("cuda").manual_seed(0),
+                           forward=fwd)
+    losses = torch.stack([step(i) for i in range(20)]).cpu()
+    assert torch.isfinite(losses).all() and float(losses[-5:].mean()) < float(losses[:5].mean())
+    x, t, cond, mask = _inputs()
+    x, t, mask = x.cuda(), t.cuda(), mask.cuda()
+    cond = Condition(cond.text_emb.cuda(), None, cond.action.cuda(), None)
+    model.eval()
+    with torch.autocast("cuda", torch.bfloat16):
+        a = torch.compile(model)(x, t, cond, mask).float()
+        b = model(x, t, cond, mask).float()
+    assert (a - b)[mask].abs().max() < 0.05 * b[mask].abs().max()
+    torch._dynamo.reset()

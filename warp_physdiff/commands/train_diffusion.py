@@ -53,8 +53,8 @@ def run(args: argparse.Namespace) -> int:
     cfg = TrainConfig(
         corpus=args.corpus, out=args.out, steps=args.steps, batch_size=args.batch_size, lr=args.lr,
         warmup_steps=args.warmup_steps, ema_decay=args.ema_decay, cpu_threads=args.threads, max_minutes=args.max_minutes, ckpt_every=args.ckpt_every,
-        val_every=args.val_every, device=args.device, amp=not args.no_amp, compile=args.compile, compile_mode=args.compile_mode,
-        pack_tokens=args.pack_tokens,
+        val_every=args.val_every, device=args.device, amp=not args.no_amp, compile=args.compile,
+        compile_mode=args.compile_mode, pack_tokens=args.pack_tokens,
         use_text=not args.no_text, use_actions=not args.no_actions, seed=args.seed, resume=not args.no_resume,
         progress=not args.no_progress,
         denoiser=DenoiserConfig(layers=args.layers, width=args.width, heads=args.heads, ff_width=args.ff_width),

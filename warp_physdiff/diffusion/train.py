@@ -63,7 +63,7 @@ class TrainConfig:
     min_frames: int = 40
     """Shortest random window in frames (2 s at 20 fps)."""
     pack_tokens: int = 0
-    """Pack the windows into rows of this many tokens (at least max_frames + 1; 256 for 196) instead of padding each to max_frames (0 = off)."""
+    """Slots per row of packed batches (>= max_frames + 1; 256 for 196) instead of padded windows (0 = off)."""
     val_every: int = 1000
     """Steps between validation losses on a fixed val batch (0 = off)."""
     log_every: int = 100
@@ -79,7 +79,7 @@ class TrainConfig:
     compile: bool = False
     """``torch.compile`` the model's forward (meant for CUDA; the first steps compile, ~1 min)."""
     compile_mode: str = "default"
-    """``torch.compile`` mode with ``compile``: ``"default"``, ``"reduce-overhead"`` (CUDA graphs) or ``"max-autotune"``."""
+    """``torch.compile`` mode: default, reduce-overhead (CUDA graphs), max-autotune(-no-cudagraphs)."""
     cpu_threads: int = 0
     """torch intra-op threads for a CPU run (0 = torch's default)."""
     seed: int = 0
@@ -201,9 +201,16 @@ def make_optimizer(model: torch.nn.Module, cfg: TrainConfig, device) -> torch.op
 
 
 def _set_optimizer_path(opt: torch.optim.Optimizer, fused: bool) -> None:
-    """Keep the fused/foreach choice after ``load_state_dict`` (which restores the saved groups' flags)."""
+    """Keep the fused/foreach choice after ``load_state_dict``, which restores the saved groups' flags
+    and places the step counters by them: the fused kernel wants its counters (float32) on the
+    parameters' device, the foreach path on the host. So a checkpoint of either path resumes on
+    either (the run checkpoints written before the fused path included)."""
     for g in opt.param_groups:
         g["fused"], g["foreach"] = (True, None) if fused else (None, True)
+        for p in g["params"]:
+            state = opt.state.get(p)
+            if state and torch.is_tensor(state.get("step")):
+                state["step"] = state["step"].to(device=p.device if fused else "cpu", dtype=torch.float32)
 
 
 def make_train_step(model: torch.nn.Module, opt: torch.optim.Optimizer, batcher: WindowBatcher,
