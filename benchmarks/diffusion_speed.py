@@ -127,7 +127,8 @@ _HOST_READS = ("item", "cpu", "numpy", "tolist", "__bool__", "__float__", "__int
 _PHASES = ("train.batch", "train.forward", "train.backward", "train.optimizer", "train.ema")
 
 
-def profile_step(arch, state, batcher, batch: int, compile: bool, baseline: bool, steps: int = 3) -> dict:
+def profile_step(arch, state, batcher, batch: int, compile: bool, baseline: bool, steps: int = 3,
+                 compile_mode: str = "default", pack_tokens: int = 0) -> dict:
     """Where one training step's time goes: torch.profiler over ``steps`` steps (after 2 warmup steps),
     host reads per step (Tensor.item/cpu/numpy/tolist/__bool__/__float__/__int__/__index__ calls, by
     caller), and on CUDA the synchronisations ``torch.cuda.set_sync_debug_mode`` reports."""
@@ -138,8 +139,8 @@ def profile_step(arch, state, batcher, batch: int, compile: bool, baseline: bool
     from torch.profiler import ProfilerActivity, profile
 
     device = batcher.device
-    step_fn, model = build_step(arch, state, batcher, batch, 100, compile, baseline)
-    for i in range(2):
+    step_fn, model = build_step(arch, state, batcher, batch, 100, compile, baseline, compile_mode, pack_tokens)
+    for i in range(2 if not compile else 4):
         step_fn(i)
     reads: collections.Counter = collections.Counter()
     originals = {n: getattr(torch.Tensor, n) for n in _HOST_READS}
@@ -172,7 +173,8 @@ def profile_step(arch, state, batcher, batch: int, compile: bool, baseline: bool
             step_fn(i)
         _sync(device)
     ev = prof.key_averages()
-    res = {"path": "baseline" if baseline else "current", "compile": compile, "batch": batch,
+    res = {"path": "baseline" if baseline else ("packed" if pack_tokens else "current"),
+           "compile": compile_mode if compile else False, "batch": batch,
            "aten_calls_per_step": round(sum(e.count for e in ev if e.key.startswith("aten::")) / steps),
            "phase_cpu_ms_per_step": {e.key: round(e.cpu_time_total / 1e3 / steps, 2) for e in ev if e.key in _PHASES},
            "host_reads_per_step": dict(reads), "cuda_syncs_reported": syncs}
@@ -245,17 +247,17 @@ def main() -> None:
     name = torch.cuda.get_device_name(device) if device.type == "cuda" else f"cpu ({torch.get_num_threads()} threads)"
     res = {"device": name, "torch": torch.__version__, "parameters": sum(p.numel() for p in MotionDenoiser(arch).parameters()),
            "timed_steps": steps, "train": []}
+    packs = {"off": [0], "on": [args.pack_tokens], "both": [0, args.pack_tokens]}[args.pack]
     if args.profile:
-        for baseline, compile in [(True, False)] + [(False, c) for c in compiles]:
-            r = profile_step(arch, state, batcher, args.batch[0] if not args.quick else 8, compile, baseline)
+        for baseline, compile, pack in [(True, False, 0)] + [(False, c, k) for k in packs for c in compiles]:
+            r = profile_step(arch, state, batcher, args.batch[0] if not args.quick else 8, compile, baseline,
+                             compile_mode=args.compile_mode, pack_tokens=pack)
             table = r.pop("table")
-            print(f"== {r['path']} step, compile={compile}, batch {r['batch']}, {name}")
+            print(f"== {r['path']} step, compile={r['compile']}, batch {r['batch']}, {name}")
             print(json.dumps(r, indent=1))
             print(table)
         return
     print(f"{name}, torch {torch.__version__}; {steps} timed steps after {warmup} warmup steps")
-    packs = [0] if args.quick and args.pack == "off" else {"off": [0], "on": [args.pack_tokens],
-                                                           "both": [0, args.pack_tokens]}[args.pack]
     print(f"{'path':>8} {'compile':>15} {'batch':>5} {'steps/s':>8} {'windows/s':>10} {'slots/step':>10} "
           f"{'warmup s':>8} {'peak GiB':>8}")
     runs = ([(True, False, 0)] if args.baseline else []) + [(False, c, k) for k in packs for c in compiles]
