@@ -6,22 +6,22 @@ This package knows nothing of physics.
 """
 
 from .checkpoint import DenoiserBundle, export_weights, load_denoiser
-from .data import FeatureCorpus, WindowBatcher, embed_captions, load_corpus
-from .denoiser import Condition, DenoiserConfig, MotionDenoiser, lengths_to_mask
+from .data import FeatureCorpus, WindowBatcher, embed_captions, load_corpus, synthetic_corpus
+from .denoiser import Condition, DenoiserConfig, MotionDenoiser, PackedLayout, lengths_to_mask
 from .guidance import DEFAULT_GUIDANCE_SCALE, ClassifierFreeGuidance
 from .pipeline import MotionGenerator
 from .sampler import X0Hook, sample_loop
 from .scheduler import DiffusionScheduler, SchedulerConfig, SchedulerOutput
 from .text_encoder import TEXT_DIM, TEXT_MODEL_NAME, TextEncoder, check_texts
-from .train import TrainConfig, TrainResult, train_denoiser
+from .train import TrainConfig, TrainResult, make_optimizer, make_train_step, train_denoiser
 
 __all__ = [
-    "Condition", "DenoiserConfig", "MotionDenoiser", "lengths_to_mask",
+    "Condition", "DenoiserConfig", "MotionDenoiser", "PackedLayout", "lengths_to_mask",
     "ClassifierFreeGuidance", "DEFAULT_GUIDANCE_SCALE",
     "DiffusionScheduler", "SchedulerConfig", "SchedulerOutput",
     "X0Hook", "sample_loop", "MotionGenerator",
     "TextEncoder", "TEXT_MODEL_NAME", "TEXT_DIM", "check_texts",
-    "FeatureCorpus", "load_corpus", "embed_captions", "WindowBatcher",
+    "FeatureCorpus", "load_corpus", "embed_captions", "WindowBatcher", "synthetic_corpus",
     "DenoiserBundle", "load_denoiser", "export_weights",
-    "TrainConfig", "TrainResult", "train_denoiser",
+    "TrainConfig", "TrainResult", "train_denoiser", "make_optimizer", "make_train_step",
 ]
