@@ -7,6 +7,13 @@ MDM) and a conditioning embedding (projected sentence embedding and/or action-la
 learned "no condition" vector for classifier-free guidance). A pre-norm transformer encoder with
 sinusoidal positions attends over the token sequence with padded frames masked out; a linear head
 maps each frame token back to D features. Padded frames of the output carry no meaning.
+
+The encoder's parameters live in a ``torch.nn.TransformerEncoder`` (so the state_dict keys are
+PyTorch's), but :meth:`MotionDenoiser.forward` runs the layers itself (:func:`encoder_layer_forward`):
+one packed QKV projection and ``torch.nn.functional.scaled_dot_product_attention`` with one additive
+padding mask built once per call in the compute dtype, instead of ``nn.MultiheadAttention``'s
+per-layer mask conversion, transposes and dtype casts. Both give the same result up to float
+rounding (``tests/test_diffusion_speed.py``).
 """
 
 from __future__ import annotations
@@ -15,9 +22,11 @@ import math
 from dataclasses import asdict, dataclass, fields
 
 import torch
+import torch.nn.functional as F
 from torch import nn
 
-__all__ = ["DenoiserConfig", "Condition", "MotionDenoiser", "lengths_to_mask"]
+__all__ = ["DenoiserConfig", "Condition", "MotionDenoiser", "PackedLayout", "lengths_to_mask", "attention_bias",
+           "encoder_layer_forward"]
 
 
 @dataclass
@@ -125,10 +134,88 @@ class Condition:
         )
 
 
+@dataclass
+class PackedLayout:
+    """Where the windows of a packed batch sit in its (R, L) token rows (:meth:`MotionDenoiser.forward_packed`).
+
+    Each window of n frames takes n + 1 consecutive slots of one row: its condition token, then its
+    frames; the rest of a row is empty. Attention stays within a window.
+
+    Attributes:
+        segment: (R, L) int64 index of the window (0..B-1) each slot belongs to, -1 on empty slots.
+        position: (R, L) int64 position in the window: 0 on the condition token, 1..n on the frames
+            (0 on empty slots).
+        is_cond: (R, L) bool, True on condition tokens.
+        is_frame: (R, L) bool, True on frame tokens (the slots the loss counts).
+    """
+
+    segment: torch.Tensor
+    position: torch.Tensor
+    is_cond: torch.Tensor
+    is_frame: torch.Tensor
+
+    @staticmethod
+    def from_segments(segment: torch.Tensor, position: torch.Tensor) -> "PackedLayout":
+        """The layout from ``segment`` and ``position`` alone (a window's slot 0 is its condition token)."""
+        used = segment >= 0
+        return PackedLayout(segment, position, used & (position == 0), used & (position > 0))
+
+    def attention_bias(self, dtype: torch.dtype) -> torch.Tensor:
+        """(R, 1, L, L) additive mask of ``dtype``: 0 between slots of the same window, -inf elsewhere
+        (empty slots attend to the empty slots of their row, so no softmax row is all -inf). The
+        storage is padded to a multiple of 16 keys, as in :func:`attention_bias`."""
+        R, L = self.segment.shape
+        width = -(-L // 16) * 16
+        bias = torch.zeros(R, 1, L, width, dtype=dtype, device=self.segment.device)
+        other = self.segment[:, :, None] != self.segment[:, None, :]
+        bias[..., :L].masked_fill_(other[:, None], float("-inf"))
+        return bias[..., :L]
+
+
 def lengths_to_mask(lengths: torch.Tensor, max_frames: int) -> torch.Tensor:
     """(B,) frame counts -> (B, max_frames) bool, True on valid frames."""
     lengths = torch.as_tensor(lengths)
     return torch.arange(max_frames, device=lengths.device)[None, :] < lengths[:, None]
+
+
+def attention_bias(pad: torch.Tensor, dtype: torch.dtype) -> torch.Tensor:
+    """Additive attention mask for :func:`encoder_layer_forward` from a key padding mask.
+
+    Args:
+        pad: (B, S) bool, True on padded keys (each row must keep at least one key).
+        dtype: the attention's compute dtype (bfloat16 under autocast).
+
+    Returns:
+        (B, 1, 1, S) tensor of ``dtype``: 0 on kept keys, -inf on padded ones. Its storage is
+        padded to a multiple of 16 keys so that the memory-efficient attention kernel (which wants
+        mask strides in multiples of 8 elements) takes it without padding a copy.
+    """
+    B, S = pad.shape
+    width = -(-S // 16) * 16
+    bias = torch.zeros(B, 1, 1, width, dtype=dtype, device=pad.device)
+    bias[..., :S].masked_fill_(pad[:, None, None, :], float("-inf"))
+    return bias[..., :S]
+
+
+def encoder_layer_forward(layer: nn.TransformerEncoderLayer, x: torch.Tensor, bias: torch.Tensor) -> torch.Tensor:
+    """One pre-norm GELU ``nn.TransformerEncoderLayer`` (batch_first, norm_first) on (B, S, E) tokens.
+
+    The same function as ``layer(x, src_key_padding_mask=pad)`` (dropout included when the layer
+    is in training mode) with ``bias = attention_bias(pad, dtype)``, computed with one packed QKV
+    projection and ``F.scaled_dot_product_attention``.
+    """
+    attn = layer.self_attn
+    B, S, E = x.shape
+    H = attn.num_heads
+    h = layer.norm1(x)
+    qkv = F.linear(h, attn.in_proj_weight, attn.in_proj_bias).view(B, S, 3, H, E // H).permute(2, 0, 3, 1, 4)
+    q, k, v = qkv.unbind(0)
+    p = attn.dropout if layer.training else 0.0
+    a = F.scaled_dot_product_attention(q, k, v, attn_mask=bias.to(q.dtype), dropout_p=p)
+    a = a.transpose(1, 2).reshape(B, S, E)
+    x = x + layer.dropout1(attn.out_proj(a))
+    h = layer.linear2(layer.dropout(F.gelu(layer.linear1(layer.norm2(x)))))
+    return x + layer.dropout2(h)
 
 
 def _sinusoid(positions: torch.Tensor, dim: int) -> torch.Tensor:
@@ -183,8 +270,9 @@ class MotionDenoiser(nn.Module):
             a = cond.action.long()
             if a.shape != (batch,):
                 raise ValueError(f"action: expected shape ({batch},), got {tuple(a.shape)}")
-            # Range checked on CPU tensors only: on an accelerator it would stall every step.
-            if a.device.type == "cpu" and a.numel() and (int(a.min()) < 0 or int(a.max()) >= c.num_actions):
+            # Range checked on CPU tensors only: on an accelerator it would stall every step (and it
+            # is skipped while torch.compile traces, where it would break the graph).
+            if a.device.type == "cpu" and not torch.compiler.is_compiling() and a.numel() and (int(a.min()) < 0 or int(a.max()) >= c.num_actions):
                 raise ValueError(f"action: expected indices in [0, {c.num_actions}), got [{int(a.min())}, {int(a.max())}]")
             m = cond.action_mask if cond.action_mask is not None else torch.ones(batch, dtype=torch.bool, device=device)
             total = total + self.action_emb(a) * m[:, None].to(total.dtype)
@@ -226,5 +314,50 @@ class MotionDenoiser(nn.Module):
         tokens = torch.cat([emb[:, None, :].to(x.dtype), self.input_proj(x)], 1)
         tokens = self.input_dropout(tokens + self.pos_enc[: T + 1][None].to(tokens.dtype))
         pad = torch.cat([torch.zeros(B, 1, dtype=torch.bool, device=x.device), ~mask.bool()], 1)
-        h = self.encoder(tokens, src_key_padding_mask=pad)
+        h = tokens
+        dev = x.device.type
+        dtype = torch.get_autocast_dtype(dev) if torch.is_autocast_enabled(dev) else tokens.dtype
+        bias = attention_bias(pad, dtype)
+        for layer in self.encoder.layers:
+            h = encoder_layer_forward(layer, h, bias)
         return self.output_proj(self.final_norm(h[:, 1:]))
+
+    def forward_packed(self, x: torch.Tensor, timesteps: torch.Tensor, cond: Condition,
+                       layout: PackedLayout) -> torch.Tensor:
+        """Predict x0 for B windows packed into R rows of L token slots (no padding to ``max_frames``).
+
+        The same function as :meth:`forward` on each window (up to float rounding): the condition
+        token, sinusoidal positions restarting at each window, attention within each window.
+
+        Args:
+            x: (R, L, feature_dim) noisy normalised features on the frame slots (other slots ignored).
+            timesteps: (B,) int64 training-chain timestep of each window.
+            cond: the :class:`Condition` of the B windows.
+            layout: the :class:`PackedLayout` (windows of at most ``max_frames`` frames).
+
+        Returns:
+            (R, L, feature_dim) predicted x0 on the frame slots (other slots unspecified).
+        """
+        c = self.config
+        if x.ndim != 3 or x.shape[2] != c.feature_dim:
+            raise ValueError(f"x: expected shape (R, L, {c.feature_dim}), got {tuple(x.shape)}")
+        R, L, _ = x.shape
+        if layout.segment.shape != (R, L) or layout.position.shape != (R, L):
+            raise ValueError(f"layout: expected segment and position of shape ({R}, {L}), got "
+                             f"{tuple(layout.segment.shape)} and {tuple(layout.position.shape)}")
+        t = torch.as_tensor(timesteps, device=x.device).long()
+        B = t.shape[0] if t.ndim == 1 else -1
+        nb = cond.batch_size()
+        if t.ndim != 1 or (nb is not None and nb != B):
+            raise ValueError(f"timesteps, cond: expected one timestep and one condition per window, got "
+                             f"timesteps of shape {tuple(t.shape)} and a condition of batch size {nb}")
+        emb = self.time_mlp(_sinusoid(t, c.width)) + self.condition_embedding(cond, B, x.device)
+        seg = layout.segment.clamp_min(0)
+        tokens = torch.where(layout.is_cond[..., None], emb[seg].to(x.dtype), self.input_proj(x).to(x.dtype))
+        tokens = self.input_dropout(tokens + self.pos_enc[layout.position].to(tokens.dtype))
+        dev = x.device.type
+        bias = layout.attention_bias(torch.get_autocast_dtype(dev) if torch.is_autocast_enabled(dev) else tokens.dtype)
+        h = tokens
+        for layer in self.encoder.layers:
+            h = encoder_layer_forward(layer, h, bias)
+        return self.output_proj(self.final_norm(h))

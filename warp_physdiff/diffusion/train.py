@@ -17,7 +17,9 @@ import time
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
 
+import numpy as np
 import torch
+from torch.profiler import record_function
 from tqdm.auto import tqdm
 
 from .checkpoint import check_architecture, read_checkpoint, save_checkpoint
@@ -25,7 +27,7 @@ from .data import WindowBatcher, load_corpus
 from .denoiser import DenoiserConfig, MotionDenoiser
 from .scheduler import DiffusionScheduler, SchedulerConfig
 
-__all__ = ["TrainConfig", "TrainResult", "train_denoiser"]
+__all__ = ["TrainConfig", "TrainResult", "train_denoiser", "make_optimizer", "make_train_step"]
 
 
 @dataclass
@@ -60,6 +62,8 @@ class TrainConfig:
     """Condition on action labels (the corpus's content names)."""
     min_frames: int = 40
     """Shortest random window in frames (2 s at 20 fps)."""
+    pack_tokens: int = 0
+    """Slots per row of packed batches (>= max_frames + 1; 256 for 196) instead of padded windows (0 = off)."""
     val_every: int = 1000
     """Steps between validation losses on a fixed val batch (0 = off)."""
     log_every: int = 100
@@ -73,7 +77,9 @@ class TrainConfig:
     amp: bool = True
     """bf16 autocast on CUDA (ignored on CPU)."""
     compile: bool = False
-    """``torch.compile`` the model (CUDA)."""
+    """``torch.compile`` the model's forward (meant for CUDA; the first steps compile, ~1 min)."""
+    compile_mode: str = "default"
+    """``torch.compile`` mode: default, reduce-overhead (CUDA graphs), max-autotune(-no-cudagraphs)."""
     cpu_threads: int = 0
     """torch intra-op threads for a CPU run (0 = torch's default)."""
     seed: int = 0
@@ -97,6 +103,12 @@ class TrainConfig:
             raise ValueError("use_text, use_actions: at least one conditioning input is needed")
         if self.device not in ("auto", "cpu", "cuda"):
             raise ValueError(f"device: expected 'auto', 'cpu' or 'cuda', got {self.device!r}")
+        if self.compile_mode not in ("default", "reduce-overhead", "max-autotune", "max-autotune-no-cudagraphs"):
+            raise ValueError(f"compile_mode: expected 'default', 'reduce-overhead', 'max-autotune' or "
+                             f"'max-autotune-no-cudagraphs', got {self.compile_mode!r}")
+        if self.pack_tokens and self.pack_tokens < self.denoiser.max_frames + 1:
+            raise ValueError(f"pack_tokens: expected 0 or at least max_frames + 1 = {self.denoiser.max_frames + 1}, "
+                             f"got {self.pack_tokens}")
         if self.max_minutes < 0:
             raise ValueError(f"max_minutes: expected a number >= 0, got {self.max_minutes}")
 
@@ -179,6 +191,99 @@ def _condition_dropout(cond, batch: int, cfg: TrainConfig, generator, device):
     return cond.dropped(keep)
 
 
+def make_optimizer(model: torch.nn.Module, cfg: TrainConfig, device) -> torch.optim.AdamW:
+    """AdamW over ``model`` with :func:`_param_groups`: the fused kernel on CUDA (one launch for
+    all parameters), the multi-tensor (``foreach``) path elsewhere. Both compute the same update
+    as the per-parameter loop up to float rounding."""
+    fused = torch.device(device).type == "cuda"
+    return torch.optim.AdamW(_param_groups(model, cfg.weight_decay), lr=cfg.lr, betas=(0.9, 0.999),
+                             fused=True if fused else None, foreach=None if fused else True)
+
+
+def _set_optimizer_path(opt: torch.optim.Optimizer, fused: bool) -> None:
+    """Keep the fused/foreach choice after ``load_state_dict``, which restores the saved groups' flags
+    and places the step counters by them: the fused kernel wants its counters (float32) on the
+    parameters' device, the foreach path on the host. So a checkpoint of either path resumes on
+    either (the run checkpoints written before the fused path included)."""
+    for g in opt.param_groups:
+        g["fused"], g["foreach"] = (True, None) if fused else (None, True)
+        for p in g["params"]:
+            state = opt.state.get(p)
+            if state and torch.is_tensor(state.get("step")):
+                state["step"] = state["step"].to(device=p.device if fused else "cpu", dtype=torch.float32)
+
+
+def make_train_step(model: torch.nn.Module, opt: torch.optim.Optimizer, batcher: WindowBatcher,
+                    scheduler: DiffusionScheduler, cfg: TrainConfig, generator: torch.Generator,
+                    ema: torch.nn.Module | None = None, forward=None, host_rng: np.random.Generator | None = None):
+    """The training step of :func:`train_denoiser`, as a function ``step_fn(step) -> loss``.
+
+    Args:
+        model: the denoiser being trained (in training mode).
+        opt: its optimizer (:func:`make_optimizer`).
+        batcher: batches of ``cfg.batch_size`` windows on the training device.
+        scheduler: the noise schedule.
+        cfg: batch size, learning-rate schedule, condition dropout, clipping, EMA decay, autocast.
+        generator: torch generator on the batcher's device (batches, dropout, timesteps, noise).
+        ema: the EMA copy of ``model`` updated after each step (None = no EMA).
+        forward: what to call for the model's forward (``torch.compile(model)``, or of
+            ``model.forward_packed`` with ``cfg.pack_tokens``; None = the model's own).
+        host_rng: numpy generator of the packed batches' draw (``cfg.pack_tokens``; None = seeded
+            with ``cfg.seed``).
+
+    Returns:
+        ``step_fn(step: int) -> torch.Tensor``: one optimisation step at global step ``step``
+        (learning rate :func:`_lr_at`, EMA decay ``min(ema_decay, (1 + step) / (10 + step))``),
+        returning the detached scalar loss on the device. It reads nothing back to the host, so a
+        CUDA step is queued without waiting for the GPU. Its phases are labelled for
+        ``torch.profiler`` (``train.batch``, ``train.forward``, ``train.backward``,
+        ``train.optimizer``, ``train.ema``).
+    """
+    device = batcher.device
+    use_amp = cfg.amp and device.type == "cuda"
+    packed = cfg.pack_tokens > 0
+    fwd = forward if forward is not None else (model.forward_packed if packed else model)
+    rng = host_rng if host_rng is not None else np.random.default_rng(cfg.seed)
+    params = [p for p in model.parameters()]
+    ema_params = list(ema.parameters()) if ema is not None else []
+
+    def step_fn(step: int) -> torch.Tensor:
+        lr = _lr_at(cfg, step)
+        for g in opt.param_groups:
+            g["lr"] = lr
+        with record_function("train.batch"):
+            if packed:
+                x0, mask, cond = batcher.sample_packed(cfg.batch_size, cfg.pack_tokens, rng)
+                layout, mask = mask, mask.is_frame
+            else:
+                x0, mask, cond = batcher.sample(cfg.batch_size, generator)
+            cond = _condition_dropout(cond, cfg.batch_size, cfg, generator, device)
+            t = scheduler.sample_timesteps(cfg.batch_size, device, generator)
+            noise = torch.randn(x0.shape, generator=generator, device=device)
+            if packed:  # each slot noised at its window's timestep
+                xt = scheduler.add_noise(x0.flatten(0, 1), noise.flatten(0, 1),
+                                         t[layout.segment.clamp_min(0)].flatten()).view_as(x0)
+            else:
+                xt = scheduler.add_noise(x0, noise, t)
+        with record_function("train.forward"), torch.autocast(device.type, torch.bfloat16, enabled=use_amp):
+            pred = fwd(xt, t, cond, layout) if packed else fwd(xt, t, cond, mask)
+            loss = masked_mse(pred, x0, mask)
+        with record_function("train.backward"):
+            opt.zero_grad(set_to_none=True)
+            loss.backward()
+        with record_function("train.optimizer"):
+            if cfg.grad_clip:
+                torch.nn.utils.clip_grad_norm_(params, cfg.grad_clip)
+            opt.step()
+        if ema is not None:
+            with record_function("train.ema"), torch.no_grad():
+                d = min(cfg.ema_decay, (1 + step) / (10 + step))
+                torch._foreach_lerp_(ema_params, params, 1 - d)
+        return loss.detach()
+
+    return step_fn
+
+
 def masked_mse(pred: torch.Tensor, target: torch.Tensor, mask: torch.Tensor) -> torch.Tensor:
     """Mean squared error over valid frames: pred, target (B, T, D), mask (B, T) bool -> scalar."""
     m = mask[..., None].to(pred.dtype)
@@ -218,7 +323,7 @@ def train_denoiser(cfg: TrainConfig) -> TrainResult:
     torch.manual_seed(cfg.seed)
     model = MotionDenoiser(arch).to(device)
     ema = copy.deepcopy(model).eval().requires_grad_(False)
-    opt = torch.optim.AdamW(_param_groups(model, cfg.weight_decay), lr=cfg.lr, betas=(0.9, 0.999))
+    opt = make_optimizer(model, cfg, device)
     scheduler = DiffusionScheduler(cfg.scheduler)
     gen = torch.Generator(device=device).manual_seed(cfg.seed)
     step = 0
@@ -230,6 +335,7 @@ def train_denoiser(cfg: TrainConfig) -> TrainResult:
         model.load_state_dict(data["model"])
         ema.load_state_dict(data["ema"])
         opt.load_state_dict(data["optimizer"])
+        _set_optimizer_path(opt, fused=device.type == "cuda")
         step = int(data["step"])
         gen.manual_seed(cfg.seed + step)
     (out / "config.json").write_text(json.dumps(asdict(cfg) | {"denoiser": arch.to_dict()}, indent=1))
@@ -241,7 +347,8 @@ def train_denoiser(cfg: TrainConfig) -> TrainResult:
                 "model": model.state_dict(), "ema": ema.state_dict(), "optimizer": opt.state_dict(),
                 "step": step, "train": asdict(cfg)}
 
-    fwd = torch.compile(model) if cfg.compile else model
+    own = model.forward_packed if cfg.pack_tokens else model
+    fwd = torch.compile(own, mode=cfg.compile_mode) if cfg.compile else own
     use_amp = cfg.amp and device.type == "cuda"
     writer = _ScalarLog(out)
     if val is not None:
@@ -260,32 +367,17 @@ def train_denoiser(cfg: TrainConfig) -> TrainResult:
     running, n_running, last_loss, last_val = 0.0, 0, float("nan"), float("nan")
     bar = tqdm(total=cfg.steps, initial=step, desc="train", disable=not cfg.progress)
     model.train()
-    ema_params, model_params = list(ema.parameters()), list(model.parameters())
+    train_step = make_train_step(model, opt, batcher, scheduler, cfg, gen, ema=ema, forward=fwd,
+                                 host_rng=np.random.default_rng(cfg.seed + step))
     try:
         while step < cfg.steps:
             if cfg.max_minutes and time.time() - t0 > 60 * cfg.max_minutes:
                 print(f"max_minutes={cfg.max_minutes} reached at step {step}")
                 break
             lr = _lr_at(cfg, step)
-            for g in opt.param_groups:
-                g["lr"] = lr
-            x0, mask, cond = batcher.sample(cfg.batch_size, gen)
-            cond = _condition_dropout(cond, cfg.batch_size, cfg, gen, device)
-            t = scheduler.sample_timesteps(cfg.batch_size, device, gen)
-            noise = torch.randn(x0.shape, generator=gen, device=device)
-            with torch.autocast(device.type, torch.bfloat16, enabled=use_amp):
-                pred = fwd(scheduler.add_noise(x0, noise, t), t, cond, mask)
-                loss = masked_mse(pred, x0, mask)
-            opt.zero_grad(set_to_none=True)
-            loss.backward()
-            if cfg.grad_clip:
-                torch.nn.utils.clip_grad_norm_(model.parameters(), cfg.grad_clip)
-            opt.step()
-            with torch.no_grad():
-                d = min(cfg.ema_decay, (1 + step) / (10 + step))
-                torch._foreach_lerp_(ema_params, model_params, 1 - d)
+            loss = train_step(step)
             step += 1
-            running += loss.detach()
+            running += loss  # a device tensor: read back only at log steps
             n_running += 1
             bar.update(1)
             if step % cfg.log_every == 0 or step == cfg.steps:
