@@ -21,7 +21,7 @@ nvidia-smi --query-gpu=name,memory.total,driver_version --format=csv | tee "$out
 run gpu_check "${T_CHECK:-180}" $py benchmarks/gpu_check.py --quick ${ref:+--reference "$ref"}
 run pytest_cuda "${T_TESTS:-300}" $py -m pytest -q -rs -p no:cacheprovider -m cuda tests/test_sim_cuda.py \
   tests/test_sim_grad_cuda.py tests/test_imitation_env.py tests/test_imitation_eval.py tests/test_imitation_graph_step.py \
-  tests/test_projection_graph.py
+  tests/test_projection_graph.py tests/test_diffusion_speed.py
 run env_graph_check "${T_GRAPH:-120}" $py benchmarks/env_graph_check.py
 [ -f benchmarks/projection_graph_check.py ] && run projection_graph_check "${T_PROJ:-180}" $py benchmarks/projection_graph_check.py
 run sim_throughput "${T_SIM:-300}" $py benchmarks/sim_throughput.py --cuda-only --quick --engines ours mujoco_warp
@@ -29,5 +29,6 @@ run physdiff_speed "${T_SPEED:-300}" $py benchmarks/physdiff_speed.py --device c
 run physdiff_speed_196 "${T_SPEED196:-120}" $py benchmarks/physdiff_speed.py --device cuda --batches 1 --steps 50 --seconds 9.8
 run physdiff_speed_graph "${T_SPEED:-300}" $py benchmarks/physdiff_speed.py --device cuda --batches 1,16,256 --steps 50,1000 --projector-cuda-graph
 run physdiff_speed_196_graph "${T_SPEED196:-120}" $py benchmarks/physdiff_speed.py --device cuda --batches 1 --steps 50 --seconds 9.8 --projector-cuda-graph
-run diffusion_speed "${T_DIFF:-200}" $py benchmarks/diffusion_speed.py --device cuda
+run diffusion_speed "${T_DIFF:-300}" $py benchmarks/diffusion_speed.py --device cuda --baseline --compile off
+run diffusion_speed_compiled "${T_DIFF:-300}" $py benchmarks/diffusion_speed.py --device cuda --compile on --no-sample
 echo "tables in $out"
