@@ -1,1 +1,1 @@
-"""Warp kernels of the humanoid simulator (installed as ``warp_physdiff.kernels``). Only ``warp_physdiff.sim`` calls them."""
+"""Warp kernels of the humanoid simulator (installed as ``warp_physdiff.kernels``). Only ``warp_physdiff.sim`` calls them, and ``warp_physdiff.imitation`` the observation kernel (``observation.py``)."""

@@ -31,7 +31,10 @@ Action (``act_dim = 75``)
   components), given in the root's heading frame and rotated to the world for the simulator.
 
 Reward: :func:`warp_physdiff.imitation.reward.imitation_reward` against the reference frame the
-step reaches. Observation: :func:`warp_physdiff.imitation.observation.imitation_observation`.
+step reaches. Observation: :func:`warp_physdiff.imitation.observation.imitation_observation`
+(torch operators), or with ``observation_kernel`` the same in one Warp launch
+(:func:`warp_physdiff.kernels.observation.imitation_observation_warp`); every observation of the
+env goes through :meth:`ImitationEnv.observation`.
 """
 
 from __future__ import annotations
@@ -44,6 +47,7 @@ import torch
 import warp as wp
 
 from ..body.spec import BodySpec, default_body
+from ..kernels.observation import imitation_observation_warp
 from ..motion import rotations as rot
 from ..sim import Model, SimConfig, Simulator
 from .graph_step import GraphedStep
@@ -87,6 +91,8 @@ class ImitationEnvConfig:
     """simulator options (substeps, contact, CUDA graph)"""
     cuda_graph_step: bool = False
     """on CUDA, replay all of step() as one CUDA graph (static outputs, see graph_step.py); ignored on CPU"""
+    observation_kernel: bool = False
+    """compute the observation in one Warp launch (kernels/observation.py) instead of ~700 torch operators"""
 
     @staticmethod
     def from_dict(d: dict) -> "ImitationEnvConfig":
@@ -108,6 +114,8 @@ class ImitationEnvConfig:
             raise ValueError(f"ImitationEnvConfig.episode_frames: expected >= 1, got {self.episode_frames}")
         if not isinstance(self.cuda_graph_step, bool):
             raise ValueError(f"ImitationEnvConfig.cuda_graph_step: expected a bool, got {self.cuda_graph_step!r}")
+        if not isinstance(self.observation_kernel, bool):
+            raise ValueError(f"ImitationEnvConfig.observation_kernel: expected a bool, got {self.observation_kernel!r}")
         if self.num_future_frames < 1:
             raise ValueError(f"ImitationEnvConfig.num_future_frames: expected >= 1, got {self.num_future_frames}")
         for name in ("action_scale", "termination_distance"):
@@ -182,8 +190,8 @@ class ImitationEnv:
         """Observations ``[B, obs_dim]`` of ``state`` (default: the current one) against the
         references that follow each env's current frame."""
         t = (state or self.state).torch()
-        return imitation_observation(t.body_pos, t.body_quat, t.body_lin_vel, t.body_ang_vel,
-                                     self._future(self.clip, self.frame))
+        observe = imitation_observation_warp if self.config.observation_kernel else imitation_observation
+        return observe(t.body_pos, t.body_quat, t.body_lin_vel, t.body_ang_vel, self._future(self.clip, self.frame))
 
     def lift(self, ref: ReferenceFrames) -> torch.Tensor:
         """Upward shift [m] ``[k]`` that leaves ``init_clearance`` under the lowest contact point of ``ref``."""
