@@ -5,6 +5,7 @@ tensorboard and warp)::
 
     python3 -P benchmarks/projection_graph_check.py                  # cuda:0, batch 1 and 256, 4 s and 9.8 s
     python3 -P benchmarks/projection_graph_check.py --batch 1 --seconds 9.8 --repeats 5
+    python3 -P benchmarks/projection_graph_check.py --observation-kernel   # both modes with the one-launch observation
 
 For each batch size and motion length, ``PhysicsProjector.project_with_info`` runs on the same
 synthetic strides (:func:`env_throughput.synthetic_motions`, at ``--fps`` 20 like HumanML3D,
@@ -41,6 +42,7 @@ sys.path.insert(0, str(Path(__file__).resolve().parent))  # env_throughput, also
 
 from env_throughput import synthetic_motions  # noqa: E402
 
+from warp_physdiff.imitation.env import ImitationEnvConfig  # noqa: E402
 from warp_physdiff.imitation.observation import observation_dim  # noqa: E402
 from warp_physdiff.imitation.projector import PhysicsProjector, ProjectorConfig  # noqa: E402
 from warp_physdiff.imitation.tracking import SIM_FPS, TrackingLoop  # noqa: E402
@@ -61,15 +63,19 @@ def _sync(device: str) -> None:
 
 
 def compare_projection(device: str, batch: int, frames: int, fps: float = 20.0, repeats: int = 1,
-                       hidden: tuple[int, ...] = (1024, 1024, 512), seed: int = 0) -> dict:
-    """Eager vs graphed projection of ``batch`` motions of ``frames`` frames: times [s] and differences."""
+                       hidden: tuple[int, ...] = (1024, 1024, 512), seed: int = 0,
+                       observation_kernel: bool = False) -> dict:
+    """Eager vs graphed projection of ``batch`` motions of ``frames`` frames: times [s] and differences
+    (``observation_kernel``: both with ``ImitationEnvConfig.observation_kernel``)."""
     torch.manual_seed(seed)
     policy = ActorCritic(observation_dim(1), 75, hidden=hidden)
     motions = motions_of(batch, frames, fps)
-    out: dict = {"device": device, "batch": batch, "frames": frames, "fps": fps, "repeats": repeats}
+    out: dict = {"device": device, "batch": batch, "frames": frames, "fps": fps, "repeats": repeats,
+                 "observation_kernel": observation_kernel}
+    env_config = ImitationEnvConfig(observation_kernel=observation_kernel)
     results = {}
     for graph in (False, True):
-        proj = PhysicsProjector(policy, device=device, config=ProjectorConfig(cuda_graph=graph))
+        proj = PhysicsProjector(policy, env_config=env_config, device=device, config=ProjectorConfig(cuda_graph=graph))
         first = proj.project_with_info(motions)  # warm-up (graphed: the captures)
         _sync(device)
         t0 = time.perf_counter()
@@ -106,6 +112,8 @@ def main() -> int:
     p.add_argument("--fps", type=float, default=20.0, help="fps of the motions (default 20, HumanML3D's)")
     p.add_argument("--repeats", type=int, default=3, help="timed projections per measurement (default 3)")
     p.add_argument("--tolerance", type=float, default=1e-4, help="largest allowed absolute difference (default 1e-4)")
+    p.add_argument("--observation-kernel", action="store_true",
+                   help="both modes with the one-launch observation (ImitationEnvConfig.observation_kernel)")
     p.add_argument("--json", default=None, help="also write the results to this JSON file")
     a = p.parse_args()
     wp.init()
@@ -116,7 +124,7 @@ def main() -> int:
     for sec in a.seconds:
         frames = int(round(sec * a.fps))
         for b in a.batch:
-            r = compare_projection(a.device, b, frames, a.fps, a.repeats)
+            r = compare_projection(a.device, b, frames, a.fps, a.repeats, observation_kernel=a.observation_kernel)
             rows.append(r)
             good = r["failed_frames_equal"] and max(r["root_pos"], r["joint_quat"], r["joint_error"]) <= a.tolerance
             ok &= good

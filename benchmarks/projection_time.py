@@ -6,6 +6,7 @@ Usage::
     python benchmarks/projection_time.py --device cuda:0 --batch 1 32 256 --frames 196 --fps 20
     python benchmarks/projection_time.py --device cuda:0 --no-cuda-graph   # the eager control step
     python benchmarks/projection_time.py --device cpu --batch 1 --profile  # where a control step's time goes
+    python benchmarks/projection_time.py --device cpu --batch 1 --profile --observation-kernel  # the one-launch observation
 
 The policy is the paper-size network with random weights (timing does not depend on training);
 motions are synthetic strides of ``--frames`` frames at ``--fps`` (resampled to 30 fps inside).
@@ -43,6 +44,7 @@ sys.path.insert(0, str(Path(__file__).resolve().parent))  # env_throughput, also
 
 from env_throughput import synthetic_motions  # noqa: E402
 
+from warp_physdiff.imitation.env import ImitationEnvConfig  # noqa: E402
 from warp_physdiff.imitation.observation import observation_dim  # noqa: E402
 from warp_physdiff.imitation.projector import PhysicsProjector, ProjectorConfig  # noqa: E402
 from warp_physdiff.imitation.tracking import SIM_FPS, TrackingLoop  # noqa: E402
@@ -188,6 +190,8 @@ def main() -> None:
     p.add_argument("--fps", type=float, default=20.0, help="fps of the motions (default 20, HumanML3D's)")
     p.add_argument("--threads", type=int, default=1, help="torch CPU threads (default 1)")
     p.add_argument("--no-cuda-graph", action="store_true", help="eager control steps on CUDA (ProjectorConfig.cuda_graph=False)")
+    p.add_argument("--observation-kernel", action="store_true",
+                   help="the observation in one Warp launch (ImitationEnvConfig.observation_kernel)")
     p.add_argument("--profile", action="store_true", help="profile the control steps instead of timing projections")
     p.add_argument("--profile-steps", type=int, default=30, help="control steps profiled (default 30)")
     a = p.parse_args()
@@ -199,11 +203,13 @@ def main() -> None:
     base = [resample_motion(m, a.fps) for m in synthetic_motions(8, T=int(a.frames * 30 / a.fps) + 1)]
     config = ProjectorConfig(cuda_graph=not a.no_cuda_graph)  # this benchmark graphs by default
     for dev in devices:
-        proj = PhysicsProjector(policy, device=dev, config=config)
+        env_config = ImitationEnvConfig(observation_kernel=a.observation_kernel)
+        proj = PhysicsProjector(policy, env_config=env_config, device=dev, config=config)
         for b in a.batch:
             motions = [resample_motion(base[i % len(base)], a.fps, a.frames) for i in range(b)]
             if a.profile:
-                print(f"{dev:8s} batch {b:5d}  {a.frames} frames at {a.fps:g} fps, cuda_graph={config.cuda_graph}:")
+                print(f"{dev:8s} batch {b:5d}  {a.frames} frames at {a.fps:g} fps, cuda_graph={config.cuda_graph}, "
+                      f"observation_kernel={a.observation_kernel}:")
                 profile_loop(proj, motions, a.profile_steps)
                 continue
             proj.project(motions)  # warm-up
@@ -215,7 +221,7 @@ def main() -> None:
                 torch.cuda.synchronize()
             dt = time.perf_counter() - t0
             print(f"{dev:8s} batch {b:5d}  {a.frames} frames at {a.fps:g} fps  {dt:8.3f} s per projection "
-                  f"(cuda_graph={config.cuda_graph})", flush=True)
+                  f"(cuda_graph={config.cuda_graph}, observation_kernel={a.observation_kernel})", flush=True)
 
 
 if __name__ == "__main__":

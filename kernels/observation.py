@@ -210,7 +210,7 @@ def imitation_observation_warp(body_pos: torch.Tensor, body_quat: torch.Tensor, 
     wp.init()  # no-op once Warp is initialised
 
     def w(t: torch.Tensor) -> wp.array:
-        return wp.from_torch(t.detach(), dtype=wp.float32, requires_grad=False)
+        return wp.from_torch(t, dtype=wp.float32, requires_grad=False)
 
     wp.launch(
         _imitation_observation,

@@ -19,7 +19,10 @@ pytestmark = pytest.mark.usefixtures("one_torch_thread")
 
 J = 24
 ATOL = 1e-5
-"""Absolute tolerance [m, m/s, rad/s, 6D units]: float32 rounding of values up to ~10 (measured max 2e-6)."""
+"""Absolute tolerance [m, m/s, rad/s, 6D units] of the kernel against the torch observation."""
+RTOL = 1e-6
+"""Relative tolerance on top (8 float32 ulps): the random entries reach 25 (angular velocity differences);
+measured on these inputs: at most 7.6e-6 absolute, on an entry of 18 (4 ulps)."""
 
 
 def _yaw_quat(yaw: torch.Tensor) -> torch.Tensor:
@@ -68,9 +71,24 @@ def test_kernel_equals_the_torch_observation(B, K):
     expected = imitation_observation(pos, quat, lin, ang, refs)
     got = imitation_observation_warp(pos, quat, lin, ang, refs)
     assert got.shape == (B, observation_dim(K)) and got.dtype == torch.float32
-    torch.testing.assert_close(got, expected, rtol=0, atol=ATOL)
+    torch.testing.assert_close(got, expected, rtol=RTOL, atol=ATOL)
     # the observation is not trivially small: the tolerance is far below its entries
     assert expected.abs().max() > 5.0
+
+
+def test_kernel_equals_the_torch_observation_on_cuda():
+    from conftest import cuda_available
+
+    if not cuda_available():
+        pytest.skip("needs a CUDA device")
+    g = torch.Generator().manual_seed(11)
+    B = 64
+    cpu = _state(g, B), [_refs(g, B, _state(g, B)[1]) for _ in range(2)]
+    pos, quat, lin, ang = (t.cuda() for t in cpu[0])
+    refs = [ReferenceFrames(**{f.name: getattr(r, f.name).cuda() for f in dataclasses.fields(r)}) for r in cpu[1]]
+    got = imitation_observation_warp(pos, quat, lin, ang, refs)
+    assert got.device == pos.device
+    torch.testing.assert_close(got.cpu(), imitation_observation(*cpu[0], cpu[1]), rtol=RTOL, atol=ATOL)
 
 
 def test_kernel_writes_into_a_given_output():
@@ -80,7 +98,7 @@ def test_kernel_writes_into_a_given_output():
     out = torch.full((3, observation_dim(1)), float("nan"))
     got = imitation_observation_warp(pos, quat, lin, ang, refs, out=out)
     assert got.data_ptr() == out.data_ptr()
-    torch.testing.assert_close(out, imitation_observation(pos, quat, lin, ang, refs), rtol=0, atol=ATOL)
+    torch.testing.assert_close(out, imitation_observation(pos, quat, lin, ang, refs), rtol=RTOL, atol=ATOL)
 
 
 def test_kernel_propagates_non_finite_states():
@@ -144,7 +162,7 @@ def test_env_rollout_with_the_kernel_equals_the_torch_one(library, K):
     cfg = ImitationEnvConfig(seed=5, episode_frames=4, num_future_frames=K)
     envs = [ImitationEnv(library, 3, dataclasses.replace(cfg, observation_kernel=on)) for on in (False, True)]
     obs = [e.reset() for e in envs]
-    torch.testing.assert_close(obs[1], obs[0], rtol=0, atol=ATOL)
+    torch.testing.assert_close(obs[1], obs[0], rtol=RTOL, atol=ATOL)
     g = torch.Generator().manual_seed(K)
     ended = 0
     for step in range(6):
@@ -154,8 +172,8 @@ def test_env_rollout_with_the_kernel_equals_the_torch_one(library, K):
                 e.state.torch().q[1, 0] = float("nan")
         out = [e.step(action) for e in envs]
         (o0, r0, te0, tr0, i0), (o1, r1, te1, tr1, i1) = out
-        torch.testing.assert_close(o1, o0, rtol=0, atol=ATOL)
-        torch.testing.assert_close(i1["final_obs"], i0["final_obs"], rtol=0, atol=ATOL)
+        torch.testing.assert_close(o1, o0, rtol=RTOL, atol=ATOL)
+        torch.testing.assert_close(i1["final_obs"], i0["final_obs"], rtol=RTOL, atol=ATOL)
         assert torch.equal(r1, r0) and torch.equal(te1, te0) and torch.equal(tr1, tr0)
         ended += int((te0 | tr0).sum())
         if step == 2:
@@ -180,3 +198,20 @@ def test_config_switch_saves_loads_and_checks():
     assert ImitationEnvConfig.from_dict(dataclasses.asdict(on)) == on
     with pytest.raises(ValueError, match="ImitationEnvConfig.observation_kernel: expected a bool"):
         ImitationEnvConfig(observation_kernel=1)
+
+
+def test_projection_with_the_kernel_matches_the_torch_one():
+    # a policy acts on the observation: the kernel's float32 rounding (< 2e-6) reaches the actions;
+    # measured: root positions within 3.4e-6 m, joint rotations 1 - |dot| within 2e-11
+    from warp_physdiff.imitation.projector import PhysicsProjector
+    from warp_physdiff.policy import ActorCritic
+
+    torch.manual_seed(0)
+    policy = ActorCritic(observation_dim(1), 75)
+    motions = [_walk(T=20)]
+    res = [PhysicsProjector(policy, env_config=ImitationEnvConfig(observation_kernel=on)).project_with_info(motions)
+           for on in (False, True)]
+    a, b = res[0].motions[0], res[1].motions[0]
+    assert res[0].success.tolist() == res[1].success.tolist()
+    assert np.abs(a.root_pos - b.root_pos).max() < 1e-4
+    assert np.abs(np.abs((a.joint_quat * b.joint_quat).sum(-1)) - 1.0).max() < 1e-5
