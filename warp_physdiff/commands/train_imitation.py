@@ -39,6 +39,8 @@ def register(sub) -> None:
                    help="average the reward's per-joint errors instead of summing them (the paper sums)")
     p.add_argument("--graph-env-step", action="store_true",
                    help="on CUDA, replay each env step as one CUDA graph (ImitationEnvConfig.cuda_graph_step)")
+    p.add_argument("--observation-kernel", action="store_true",
+                   help="compute the observation in one Warp launch (ImitationEnvConfig.observation_kernel)")
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
     p.add_argument("--distributed", action="store_true",
                    help="join the torchrun job this process belongs to (one process per GPU): --num-envs is per "
@@ -62,7 +64,8 @@ def run(a: argparse.Namespace) -> int:
     try:
         res = train_imitation(a.corpus, a.out, device=a.device, num_envs=a.num_envs, args=args,
                               env_config=ImitationEnvConfig(seed=a.seed, reward=RewardConfig(joint_mean=a.reward_joint_mean),
-                                                            cuda_graph_step=a.graph_env_step),
+                                                            cuda_graph_step=a.graph_env_step,
+                                                            observation_kernel=a.observation_kernel),
                               split=a.split, max_clips=a.max_clips,
                               resume=a.resume, world=world)
     finally:
