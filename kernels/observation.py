@@ -1,7 +1,7 @@
 """The imitation policy's observation in one Warp launch (``ImitationEnvConfig.observation_kernel``).
 
 Computes what :func:`warp_physdiff.imitation.observation.imitation_observation` computes with
-~700 torch operators, in one kernel with one thread per (env, body): the same layout (see that
+716 torch (aten) operators for K = 1, in one kernel with one thread per (env, body): the same layout (see that
 module's docstring), the same heading frame (the root's yaw ``atan2(f_y, f_x)`` of its forward
 axis ``f = R_root e_x``, about world Z, origin at the root), the same 6D rotations (first two
 columns of the rotation matrix), equal to it to float32 rounding.
@@ -73,6 +73,7 @@ def _to_heading(c: float, s: float, v: wp.vec3):
 
 @wp.func
 def _write_vec3(out: wp.array2d(dtype=float), env: int, k: int, v: wp.vec3):
+    """``v`` at ``out[env, k:k + 3]``."""
     out[env, k] = v[0]
     out[env, k + 1] = v[1]
     out[env, k + 2] = v[2]
@@ -87,32 +88,32 @@ def _write_6d(out: wp.array2d(dtype=float), env: int, k: int, col0: wp.vec3, col
 
 @wp.kernel
 def _imitation_observation(
-    # Simulated bodies (N, J, .):
-    body_pos: wp.array3d(dtype=float),
-    body_quat: wp.array3d(dtype=float),
-    body_lin_vel: wp.array3d(dtype=float),
-    body_ang_vel: wp.array3d(dtype=float),
-    # Reference frames (K, N, J, .):
-    ref_pos: wp.array4d(dtype=float),
-    ref_quat: wp.array4d(dtype=float),
-    ref_lin_vel: wp.array4d(dtype=float),
-    ref_ang_vel: wp.array4d(dtype=float),
+    # Simulated bodies in (N, J, .):
+    body_pos_in: wp.array3d(dtype=float),
+    body_quat_in: wp.array3d(dtype=float),
+    body_lin_vel_in: wp.array3d(dtype=float),
+    body_ang_vel_in: wp.array3d(dtype=float),
+    # Reference frames in (K, N, J, .):
+    ref_pos_in: wp.array4d(dtype=float),
+    ref_quat_in: wp.array4d(dtype=float),
+    ref_lin_vel_in: wp.array4d(dtype=float),
+    ref_ang_vel_in: wp.array4d(dtype=float),
     num_frames: int,
     # Out (N, 358 + 432 K):
     obs_out: wp.array2d(dtype=float),
 ):
     env, b = wp.tid()
     # heading frame of the root: yaw of its forward (X) axis, as rotations.quat_heading
-    q_root = _load_quat(body_quat, env, 0)
+    q_root = _load_quat(body_quat_in, env, 0)
     fwd = wp.quat_rotate(q_root, wp.vec3(1.0, 0.0, 0.0))
     yaw = wp.atan2(fwd[1], fwd[0])
     c = wp.cos(yaw)
     s = wp.sin(yaw)
-    root = _load_vec3(body_pos, env, 0)
-    pos = _load_vec3(body_pos, env, b)
-    q = _load_quat(body_quat, env, b)
-    lin = _load_vec3(body_lin_vel, env, b)
-    ang = _load_vec3(body_ang_vel, env, b)
+    root = _load_vec3(body_pos_in, env, 0)
+    pos = _load_vec3(body_pos_in, env, b)
+    q = _load_quat(body_quat_in, env, b)
+    lin = _load_vec3(body_lin_vel_in, env, b)
+    ang = _load_vec3(body_ang_vel_in, env, b)
     ex = wp.vec3(1.0, 0.0, 0.0)
     ey = wp.vec3(0.0, 1.0, 0.0)
     if b == 0:
@@ -130,16 +131,16 @@ def _imitation_observation(
     q_conj = wp.quat_inverse(q)
     for f in range(num_frames):
         base = _SELF + _FRAME * f
-        r_pos = _load_ref_vec3(ref_pos, f, env, b)
-        r_q = _load_ref_quat(ref_quat, f, env, b)
+        r_pos = _load_ref_vec3(ref_pos_in, f, env, b)
+        r_q = _load_ref_quat(ref_quat_in, f, env, b)
         _write_vec3(obs_out, env, base + _F_DPOS + 3 * b, _to_heading(c, s, r_pos - pos))
         _write_vec3(obs_out, env, base + _F_RPOS + 3 * b, _to_heading(c, s, r_pos - root))
         # h^* (q_ref q_sim^*) h: its matrix's columns are R_h^T M R_h e_x and R_h^T M R_h e_y
         d = r_q * q_conj
         _write_6d(obs_out, env, base + _F_DROT + 6 * b, _to_heading(c, s, wp.quat_rotate(d, hx)),
                   _to_heading(c, s, wp.quat_rotate(d, hy)))
-        d_lin = _load_ref_vec3(ref_lin_vel, f, env, b) - lin
-        d_ang = _load_ref_vec3(ref_ang_vel, f, env, b) - ang
+        d_lin = _load_ref_vec3(ref_lin_vel_in, f, env, b) - lin
+        d_ang = _load_ref_vec3(ref_ang_vel_in, f, env, b) - ang
         _write_vec3(obs_out, env, base + _F_DLIN + 3 * b, _to_heading(c, s, d_lin))
         _write_vec3(obs_out, env, base + _F_DANG + 3 * b, _to_heading(c, s, d_ang))
 
@@ -173,7 +174,7 @@ def imitation_observation_warp(body_pos: torch.Tensor, body_quat: torch.Tensor, 
 
     Args:
         body_pos: world body (joint) positions ``[B, J, 3]`` [m], float32.
-        body_quat: world body orientations ``[B, J, 4]`` w-x-y-z, float32.
+        body_quat: world body orientations ``[B, J, 4]`` w-x-y-z unit quaternions, float32.
         body_lin_vel: world linear velocities ``[B, J, 3]`` [m/s], float32.
         body_ang_vel: world angular velocities ``[B, J, 3]`` [rad/s], float32.
         refs: the next reference frames, nearest first: objects with ``body_pos``, ``body_quat``,

@@ -6,6 +6,9 @@ where the humanoid stands or which way it faces. Rotations are 6D (the first two
 rotation matrix, :func:`warp_physdiff.motion.rotations.quat_to_6d`). Bodies are in the
 simulator's depth-first order, ``J = 24``.
 
+The same observation in one Warp launch: :func:`warp_physdiff.kernels.observation.imitation_observation_warp`
+(``ImitationEnvConfig.observation_kernel``; equal to this one to float32 rounding).
+
 Layout (``obs_dim = 358 + 432 K`` for ``K`` future reference frames; 790 for K = 1):
 
 ==============================  =========  ===================================================
