@@ -5,6 +5,7 @@ tensorboard and warp)::
 
     python3 -P benchmarks/env_graph_check.py                      # cuda:0, 1024 and 8192 envs
     python3 -P benchmarks/env_graph_check.py --num-envs 1024 --steps 50
+    python3 -P benchmarks/env_graph_check.py --observation-kernel   # both envs with the one-launch observation
 
 Two envs on the same synthetic references (:func:`env_throughput.synthetic_motions`) start from
 the same reset, one with ``ImitationEnvConfig.cuda_graph_step`` and one without, and take the
@@ -12,7 +13,8 @@ same random actions for ``--compare-steps`` steps (6-step episodes and a 0.1 m t
 bound, so envs truncate, terminate and are reset inside the step; both are ``reset()`` eagerly
 halfway). It prints the largest differences of observations, rewards, final observations, joint
 errors, the logged means and the simulated ``q``, whether the flags and counters are equal, then
-the throughput of both steps (``env_throughput.measure``) at each ``--num-envs``. Exit code 1 when
+the throughput of both steps (``env_throughput.measure``) at each ``--num-envs``; with
+``--observation-kernel`` all of it with ``ImitationEnvConfig.observation_kernel``. Exit code 1 when
 any difference exceeds ``--tolerance`` (default 1e-5) or a flag differs; 2 without CUDA.
 ``--device cpu`` runs the comparison where the option is ignored (a dry run of this script).
 """
@@ -42,8 +44,9 @@ def _max_diff(a: torch.Tensor, b: torch.Tensor) -> float:
 
 
 def compare_graphed_eager(device: str, num_envs: int = 64, steps: int = 20, seed: int = 0,
-                          action_std: float = 0.5) -> dict:
-    """Run an eager and a graphed env side by side from the same reset for ``steps`` steps.
+                          action_std: float = 0.5, observation_kernel: bool = False) -> dict:
+    """Run an eager and a graphed env side by side from the same reset for ``steps`` steps
+    (``observation_kernel``: both with ``ImitationEnvConfig.observation_kernel``).
 
     Returns the largest absolute differences (``obs``, ``reward``, ``final_obs``,
     ``joint_error``, ``log``, ``q`` at the end), ``flags_and_counters_equal`` (terminated,
@@ -53,7 +56,7 @@ def compare_graphed_eager(device: str, num_envs: int = 64, steps: int = 20, seed
     """
     tdev = torch_device(device)
     lib = MotionLibrary(synthetic_motions(), device=tdev)
-    cfg = ImitationEnvConfig(seed=7, episode_frames=6, termination_distance=0.1)
+    cfg = ImitationEnvConfig(seed=7, episode_frames=6, termination_distance=0.1, observation_kernel=observation_kernel)
     eager = ImitationEnv(lib, num_envs, cfg, device=device)
     graphed = ImitationEnv(lib, num_envs, dataclasses.replace(cfg, cuda_graph_step=True), device=device)
     gen = torch.Generator(device=tdev).manual_seed(seed)
@@ -96,13 +99,15 @@ def main() -> int:
     p.add_argument("--steps", type=int, default=100, help="timed steps per measurement")
     p.add_argument("--warmup", type=int, default=5, help="untimed steps first")
     p.add_argument("--tolerance", type=float, default=1e-5, help="largest allowed absolute difference")
+    p.add_argument("--observation-kernel", action="store_true",
+                   help="both envs (and the timed ones) with ImitationEnvConfig.observation_kernel")
     p.add_argument("--json", default=None, help="also write the results to this JSON file")
     a = p.parse_args()
     wp.init()
     if a.device.startswith("cuda") and not wp.is_cuda_available():
         print("env_graph_check: no CUDA device (the graphed step is CUDA only)", file=sys.stderr)
         return 2
-    diff = compare_graphed_eager(a.device, a.compare_envs, a.compare_steps)
+    diff = compare_graphed_eager(a.device, a.compare_envs, a.compare_steps, observation_kernel=a.observation_kernel)
     cuda = a.device.startswith("cuda")
     print(f"{a.device}: {a.compare_envs} envs, {a.compare_steps} steps, graphed vs eager:")
     for k in ("obs", "reward", "final_obs", "joint_error", "log", "q"):
@@ -116,7 +121,7 @@ def main() -> int:
     results = {"compare": diff, "throughput": []}
     for n in a.num_envs:
         for graph in ([False, True] if cuda else [False]):
-            r = measure(a.device, n, a.steps, a.warmup, None, False, graph)
+            r = measure(a.device, n, a.steps, a.warmup, None, False, graph, a.observation_kernel)
             results["throughput"].append(r)
             print(row(r), flush=True)
     if a.json:

@@ -6,6 +6,7 @@ Usage::
     python benchmarks/env_throughput.py --device cuda:0 --num-envs 1024 8192 --corpus DIR
     python benchmarks/env_throughput.py --with-policy            # include the policy's forward pass
     python benchmarks/env_throughput.py --device cuda:0 --graph-step  # eager vs one-graph step
+    python benchmarks/env_throughput.py --observation-kernel     # the observation in one Warp launch
 
 Without ``--corpus`` the references are synthetic strides (the same shapes as a corpus). Each
 measurement runs ``--warmup`` steps (Warp compilation, CUDA graph capture), then times
@@ -13,7 +14,8 @@ measurement runs ``--warmup`` steps (Warp compilation, CUDA graph capture), then
 before reading the clock. With ``--graph-step``, every CUDA measurement is made twice, with the
 eager step and with the whole step replayed as one CUDA graph (``ImitationEnvConfig.
 cuda_graph_step``; its first call and the captures of its two graphs fall in the warm-up, which
-is then at least 3 steps); on CPU the option does nothing and is not repeated.
+is then at least 3 steps); on CPU the option does nothing and is not repeated. With
+``--observation-kernel`` every measurement uses ``ImitationEnvConfig.observation_kernel``.
 """
 
 from __future__ import annotations
@@ -51,13 +53,13 @@ def synthetic_motions(n: int = 8, T: int = 120) -> list[Motion]:
 
 
 def measure(device: str, num_envs: int, steps: int, warmup: int, corpus: str | None, with_policy: bool,
-            graph_step: bool = False) -> dict:
+            graph_step: bool = False, observation_kernel: bool = False) -> dict:
     tdev = torch_device(device)
     if corpus:
         lib = MotionLibrary.from_corpus(corpus, "train", device=tdev)
     else:
         lib = MotionLibrary(synthetic_motions(), device=tdev)
-    env = ImitationEnv(lib, num_envs=num_envs, device=device, config=ImitationEnvConfig(cuda_graph_step=graph_step))
+    env = ImitationEnv(lib, num_envs=num_envs, device=device, config=ImitationEnvConfig(cuda_graph_step=graph_step, observation_kernel=observation_kernel))
     if graph_step:
         warmup = max(warmup, 3)  # eager first call, then one capture per simulator buffer order
     policy = ActorCritic(env.obs_dim, env.act_dim).to(tdev) if with_policy else None
@@ -85,14 +87,16 @@ def measure(device: str, num_envs: int, steps: int, warmup: int, corpus: str | N
     return {"device": device, "num_envs": num_envs, "steps": steps, "seconds": dt,
             "samples_per_s": num_envs * steps / dt, "ms_per_step": 1e3 * dt / steps,
             "substeps": env.model.config.substeps, "policy": with_policy, "torch_threads": torch.get_num_threads(),
-            "references": "corpus" if corpus else "synthetic", "graph_step": graph_step and tdev.type == "cuda"}
+            "references": "corpus" if corpus else "synthetic", "graph_step": graph_step and tdev.type == "cuda",
+            "observation_kernel": observation_kernel}
 
 
 def row(r: dict) -> str:
     """One line of the results table."""
     return (f"{r['device']:8s} envs {r['num_envs']:6d}  {r['samples_per_s']:12.0f} samples/s  {r['ms_per_step']:8.2f} ms/step"
             f"  (substeps {r['substeps']}, torch threads {r['torch_threads']}, {r['references']} references, "
-            f"policy {'on' if r['policy'] else 'off'}, graph step {'on' if r['graph_step'] else 'off'})")
+            f"policy {'on' if r['policy'] else 'off'}, graph step {'on' if r['graph_step'] else 'off'}, "
+            f"observation kernel {'on' if r.get('observation_kernel') else 'off'})")
 
 
 def main() -> None:
@@ -106,6 +110,8 @@ def main() -> None:
     p.add_argument("--with-policy", action="store_true", help="include the (1024, 1024, 512) policy's forward pass")
     p.add_argument("--graph-step", action="store_true",
                    help="on CUDA, time the one-CUDA-graph step (ImitationEnvConfig.cuda_graph_step) beside the eager one")
+    p.add_argument("--observation-kernel", action="store_true",
+                   help="the observation in one Warp launch (ImitationEnvConfig.observation_kernel)")
     p.add_argument("--threads", type=int, default=None, help="torch CPU threads (default: torch's choice)")
     p.add_argument("--json", default=None, help="also write the results to this JSON file")
     a = p.parse_args()
@@ -118,7 +124,8 @@ def main() -> None:
         cuda = dev.startswith("cuda")
         for n in a.num_envs or ([1024, 8192] if cuda else [64]):
             for graph in ([False, True] if a.graph_step and cuda else [False]):
-                r = measure(dev, n, a.steps or (200 if cuda else 20), a.warmup, a.corpus, a.with_policy, graph)
+                r = measure(dev, n, a.steps or (200 if cuda else 20), a.warmup, a.corpus, a.with_policy, graph,
+                            a.observation_kernel)
                 results.append(r)
                 print(row(r), flush=True)
     if a.json:
