@@ -21,9 +21,11 @@ nvidia-smi --query-gpu=name,memory.total,driver_version --format=csv | tee "$out
 run gpu_check "${T_CHECK:-180}" $py benchmarks/gpu_check.py --quick ${ref:+--reference "$ref"}
 run pytest_cuda "${T_TESTS:-300}" $py -m pytest -q -rs -p no:cacheprovider -m cuda tests/test_sim_cuda.py \
   tests/test_sim_grad_cuda.py tests/test_imitation_env.py tests/test_imitation_eval.py tests/test_imitation_graph_step.py \
-  tests/test_projection_graph.py tests/test_diffusion_speed.py
+  tests/test_projection_graph.py tests/test_diffusion_speed.py tests/test_imitation_obs_kernel.py
 run env_graph_check "${T_GRAPH:-120}" $py benchmarks/env_graph_check.py
-[ -f benchmarks/projection_graph_check.py ] && run projection_graph_check "${T_PROJ:-180}" $py benchmarks/projection_graph_check.py
+run projection_graph_check "${T_PROJ:-180}" $py benchmarks/projection_graph_check.py
+run projection_graph_check_obs_kernel "${T_PROJ:-180}" $py benchmarks/projection_graph_check.py --observation-kernel
+run observation_time "${T_OBS:-120}" $py benchmarks/observation_time.py --device cuda:0 --batch 1 1024 8192 --frames 1 2
 run sim_throughput "${T_SIM:-300}" $py benchmarks/sim_throughput.py --cuda-only --quick --engines ours mujoco_warp
 run physdiff_speed "${T_SPEED:-300}" $py benchmarks/physdiff_speed.py --device cuda --batches 1,16,256 --steps 50,1000
 run physdiff_speed_196 "${T_SPEED196:-120}" $py benchmarks/physdiff_speed.py --device cuda --batches 1 --steps 50 --seconds 9.8
