@@ -185,7 +185,9 @@ def test_ppo_trains_alike_on_static_step_outputs():
         assert torch.equal(a, b)
 
 
-def test_train_imitation_cli_graph_env_step_flag(tmp_path, capsys):
+@pytest.mark.parametrize("flag, field", [("--graph-env-step", "cuda_graph_step"),
+                                         ("--observation-kernel", "observation_kernel")])
+def test_train_imitation_cli_env_flags(tmp_path, capsys, flag, field):
     import json
 
     from warp_physdiff.cli import main
@@ -198,20 +200,21 @@ def test_train_imitation_cli_graph_env_step_flag(tmp_path, capsys):
     (corpus / "index.json").write_text(json.dumps({"version": 1, "fps": 30, "clips": clips}))
     out = tmp_path / "run"
     argv = ["train-imitation", "--corpus", str(corpus), "--out", str(out), "--device", "cpu", "--num-envs", "4",
-            "--num-steps", "2", "--minibatch-size", "8", "--epochs", "1", "--no-progress", "--graph-env-step"]
-    assert main(argv) == 0  # on CPU the option is ignored: an eager run
+            "--num-steps", "2", "--minibatch-size", "8", "--epochs", "1", "--no-progress", flag]
+    assert main(argv) == 0  # on CPU the graphed step is ignored (an eager run); the kernel runs
     assert "epochs done: 1" in capsys.readouterr().out
-    assert PhysicsProjector(out / "checkpoints" / "epoch_000001").env_config.cuda_graph_step is True
+    # the checkpoint's env config keeps the switch, and the projector built from it uses it
+    assert getattr(PhysicsProjector(out / "checkpoints" / "epoch_000001").env_config, field) is True
 
 
 def test_the_eager_step_rebinds_only_what_the_graphed_step_keeps():
     # the graphed step carries these from replay to replay; any other attribute the step rebinds
     # would be frozen at its capture-time value (the capture also raises on one)
-    from warp_physdiff.imitation.graph_step import STEP_REBINDS, rebound_attributes
+    from warp_physdiff.imitation.graph_step import STEP_REBINDS, attribute_snapshot, rebound_attributes
 
     env = ImitationEnv(_library(), num_envs=2, config=ImitationEnvConfig(episode_frames=1))
     env.reset()
-    before = {k: id(v) for k, v in vars(env).items()}
+    before = attribute_snapshot(env)
     env._step(torch.zeros(2, 75), sim_graph=False)  # episode_frames=1: every env is reset too
     assert rebound_attributes(env, before) == STEP_REBINDS
 

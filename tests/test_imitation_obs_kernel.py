@@ -215,23 +215,3 @@ def test_projection_with_the_kernel_matches_the_torch_one():
     assert res[0].success.tolist() == res[1].success.tolist()
     assert np.abs(a.root_pos - b.root_pos).max() < 1e-4
     assert np.abs(np.abs((a.joint_quat * b.joint_quat).sum(-1)) - 1.0).max() < 1e-5
-
-
-def test_train_imitation_cli_observation_kernel_flag(tmp_path, capsys):
-    import json
-
-    from warp_physdiff.cli import main
-    from warp_physdiff.imitation.projector import PhysicsProjector
-
-    corpus = tmp_path / "corpus"
-    (corpus / "motions").mkdir(parents=True)
-    _walk(T=20).save(corpus / "motions" / "c0.npz")
-    clips = [{"id": "c0", "split": "train", "num_frames": 20, "motion": "motions/c0.npz"}]
-    (corpus / "index.json").write_text(json.dumps({"version": 1, "fps": 30, "clips": clips}))
-    out = tmp_path / "run"
-    argv = ["train-imitation", "--corpus", str(corpus), "--out", str(out), "--device", "cpu", "--num-envs", "4",
-            "--num-steps", "2", "--minibatch-size", "8", "--epochs", "1", "--no-progress", "--observation-kernel"]
-    assert main(argv) == 0
-    assert "epochs done: 1" in capsys.readouterr().out
-    # the checkpoint's env config keeps the switch, and the projector built from it uses it
-    assert PhysicsProjector(out / "checkpoints" / "epoch_000001").env_config.observation_kernel is True

@@ -168,18 +168,18 @@ def test_step_without_observation_matches_the_step():
 def test_the_control_step_rebinds_only_what_the_graphs_keep():
     # a graph replays the captured step on fixed tensors: the loop's inputs and records must be
     # updated in place (never rebound), and the env may rebind only what EnvGraphs carries
-    from warp_physdiff.imitation.graph_step import STEP_REBINDS, rebound_attributes
+    from warp_physdiff.imitation.graph_step import STEP_REBINDS, attribute_snapshot, rebound_attributes
 
     torch.manual_seed(0)
     loop = TrackingLoop([_jump(T=8), _walk(T=8)], ActorCritic(790, 75, hidden=(8,)), ImitationEnvConfig(),
                         default_body(), "cpu")
     loop.step()
     for _ in range(5):  # the jump at frame 5 resets inside one of these
-        env_before = {k: id(v) for k, v in vars(loop.env).items()}
-        loop_before = {k: id(v) for k, v in vars(loop).items() if isinstance(v, torch.Tensor)}
+        env_before = attribute_snapshot(loop.env)
+        loop_before = {k: v for k, v in vars(loop).items() if isinstance(v, torch.Tensor)}
         loop._control_step(sim_graph=False)
         assert rebound_attributes(loop.env, env_before) <= STEP_REBINDS
-        assert {k for k, i in loop_before.items() if id(getattr(loop, k)) != i} == set()
+        assert {k for k, v in loop_before.items() if getattr(loop, k) is not v} == set()
     assert bool(loop.fail_rec[5, 0])
 
 

@@ -57,9 +57,16 @@ STEP_REBINDS = frozenset(PERSISTENT_FIELDS) | {"_states"}
 """Every env attribute the eager step rebinds: the counters and the simulator buffer order."""
 
 
-def rebound_attributes(env, before: dict[str, int]) -> set[str]:
-    """Names of ``env``'s attributes that are not the objects ``before`` (``{name: id(value)}``) named."""
-    return {k for k, v in vars(env).items() if before.get(k) != id(v)}
+def attribute_snapshot(obj) -> dict[str, Any]:
+    """``obj``'s attributes as they are now (the objects themselves, held so that their ids are
+    not reused by new objects while the snapshot lives)."""
+    return dict(vars(obj))
+
+
+def rebound_attributes(env, before: dict[str, Any]) -> set[str]:
+    """Names of ``env``'s attributes that are not the objects of ``before`` (:func:`attribute_snapshot`)."""
+    missing = object()
+    return {k for k, v in vars(env).items() if before.get(k, missing) is not v}
 
 
 def _clone(tree: Any) -> Any:
@@ -167,7 +174,7 @@ class EnvGraphs:
     def _capture(self, fn: Callable[[], Any], finish: Callable[[Any], None]) -> tuple:
         env = self.env
         states = list(env._states)
-        before = {k: id(v) for k, v in vars(env).items()}
+        before = attribute_snapshot(env)
         g = torch.cuda.CUDAGraph()
         gc_was_on = gc.isenabled()
         gc.disable()  # no Warp array of earlier garbage freed on the capture stream (torch.cuda.graph collects first)
