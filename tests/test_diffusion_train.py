@@ -161,6 +161,41 @@ def test_train_command(tmp_path, capsys):
     assert "index.json" in capsys.readouterr().err
 
 
+def test_sigterm_stops_checkpoints_and_exports(tmp_path, capsys, monkeypatch):
+    """A SIGTERM mid-run (a scheduler's preemption) ends training after the current step; the
+    checkpoint holds that step, the weights are exported and the handlers are put back."""
+    import os
+    import signal
+
+    import warp_physdiff.diffusion.train as train_mod
+    from warp_physdiff.cli import main
+
+    real = train_mod.make_train_step
+
+    def make_step(*a, **kw):
+        inner = real(*a, **kw)
+
+        def step_fn(step):
+            loss = inner(step)
+            if step == 4:  # the fifth step: the signal arrives while it runs
+                os.kill(os.getpid(), signal.SIGTERM)
+            return loss
+        return step_fn
+
+    monkeypatch.setattr(train_mod, "make_train_step", make_step)
+    before = signal.getsignal(signal.SIGTERM)
+    root = write_corpus(tmp_path / "c", frames=(40, 50))
+    args = ["train-diffusion", "--corpus", str(root), "--out", str(tmp_path / "run"), "--steps", "1000",
+            "--batch-size", "4", "--layers", "1", "--width", "32", "--heads", "2", "--ff-width", "64",
+            "--val-every", "0", "--no-progress", "--export", str(tmp_path / "w.pt")]
+    assert main(args) == 0
+    out = capsys.readouterr().out
+    assert "SIGTERM received: stopping at step 5" in out and "step 5 (5 this run" in out
+    assert read_checkpoint(tmp_path / "run" / "ckpt.pt")["step"] == 5
+    assert load_denoiser(tmp_path / "w.pt").model.config.width == 32
+    assert signal.getsignal(signal.SIGTERM) is before
+
+
 @pytest.mark.parametrize("quantize", ["uint8", "float16"])
 def test_pack_round_trip(tmp_path, quantize, capsys):
     from warp_physdiff.cli import main

@@ -4,7 +4,8 @@ x0-prediction with the plain masked MSE on normalised features (MDM's HumanML3D 
 10% condition dropout for classifier-free guidance, AdamW with warmup and cosine decay, an EMA of
 the weights (the EMA is what sampling uses), bf16 autocast on CUDA, every frame of the split on the
 training device. ``OUT/ckpt.pt`` is written atomically every ``ckpt_every`` steps and at the end
-(also on a ``max_minutes`` stop or Ctrl-C); a run on the same ``OUT`` resumes from it.
+(also on a ``max_minutes`` stop, SIGTERM or Ctrl-C, which end the run after the current step); a run
+on the same ``OUT`` resumes from it.
 TensorBoard logs go to ``OUT/tb`` and the same scalars to ``OUT/log.jsonl``.
 """
 
@@ -13,6 +14,8 @@ from __future__ import annotations
 import copy
 import json
 import math
+import signal
+import threading
 import time
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
@@ -290,6 +293,27 @@ def masked_mse(pred: torch.Tensor, target: torch.Tensor, mask: torch.Tensor) -> 
     return ((pred.float() - target.float()) ** 2 * m).sum() / (m.sum() * pred.shape[-1]).clamp_min(1.0)
 
 
+class _StopOnSignal:
+    """SIGTERM or SIGINT ends training after the current step (checkpointed, then exported by the
+    command) instead of killing it: a scheduler's preemption or Ctrl-C loses no steps. Installed
+    only in the main thread (signal handlers cannot be set elsewhere)."""
+
+    def __init__(self):
+        self.signal_name = ""
+        self._old = {}
+        if threading.current_thread() is threading.main_thread():
+            for sig in (signal.SIGTERM, signal.SIGINT):
+                self._old[sig] = signal.signal(sig, self._handle)
+
+    def _handle(self, signum, frame):
+        self.signal_name = signal.Signals(signum).name
+
+    def restore(self):
+        for sig, old in self._old.items():
+            signal.signal(sig, old)
+        self._old = {}
+
+
 def train_denoiser(cfg: TrainConfig) -> TrainResult:
     """Train (or resume) a denoiser as set by ``cfg``; returns a :class:`TrainResult`."""
     if not cfg.corpus:
@@ -369,10 +393,14 @@ def train_denoiser(cfg: TrainConfig) -> TrainResult:
     model.train()
     train_step = make_train_step(model, opt, batcher, scheduler, cfg, gen, ema=ema, forward=fwd,
                                  host_rng=np.random.default_rng(cfg.seed + step))
+    stop = _StopOnSignal()
     try:
         while step < cfg.steps:
             if cfg.max_minutes and time.time() - t0 > 60 * cfg.max_minutes:
                 print(f"max_minutes={cfg.max_minutes} reached at step {step}")
+                break
+            if stop.signal_name:
+                print(f"{stop.signal_name} received: stopping at step {step}", flush=True)
                 break
             lr = _lr_at(cfg, step)
             loss = train_step(step)
@@ -397,6 +425,7 @@ def train_denoiser(cfg: TrainConfig) -> TrainResult:
             if step % cfg.ckpt_every == 0:
                 save_checkpoint(ckpt_path, payload())
     finally:
+        stop.restore()
         bar.close()
         save_checkpoint(ckpt_path, payload())
         writer.flush()
