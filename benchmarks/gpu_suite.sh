@@ -7,17 +7,24 @@
 # MuJoCo Warp for the throughput comparison. CPU_REFERENCE.npz: CPU rollouts recorded elsewhere
 # with `python benchmarks/gpu_check.py --save-reference FILE` (for a Warp without its CPU backend).
 # Each step has a time limit (seconds, env vars T_*), so one slow step cannot eat the rest.
+# ONLY="name name ..." runs just those steps (the names are the tables' file names, e.g.
+# ONLY="gpu_check pytest_cuda"); PYTHON overrides the interpreter (default python3).
 set -u
 out=${1:?usage: gpu_suite.sh DIR [CPU_REFERENCE.npz]}
 ref=${2:-}
 mkdir -p "$out"
 py=${PYTHON:-python3}
+only=" ${ONLY:-} "
 run() {  # run NAME SECONDS CMD...: the command's output, without Warp's module-load lines, to DIR/NAME.txt
   local name=$1 limit=$2; shift 2
+  if [ -n "${ONLY:-}" ] && [[ "$only" != *" $name "* ]]; then return 0; fi
   echo "== $name (limit ${limit} s)"
   ( timeout "$limit" "$@" 2>&1 | grep --line-buffered -v "^Module " ) | tee "$out/$name.txt" | tail -40
 }
 nvidia-smi --query-gpu=name,memory.total,driver_version --format=csv | tee "$out/gpu.txt"
+for name in ${ONLY:-}; do
+  grep -q "^run $name " "$0" || { echo "ONLY: unknown step '$name' (the step names are the run lines' first words in $0)" >&2; exit 2; }
+done
 run gpu_check "${T_CHECK:-180}" $py benchmarks/gpu_check.py --quick ${ref:+--reference "$ref"}
 run pytest_cuda "${T_TESTS:-300}" $py -m pytest -q -rs -p no:cacheprovider -m cuda tests/test_sim_cuda.py \
   tests/test_sim_grad_cuda.py tests/test_imitation_env.py tests/test_imitation_eval.py tests/test_imitation_graph_step.py \
