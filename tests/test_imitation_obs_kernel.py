@@ -76,6 +76,7 @@ def test_kernel_equals_the_torch_observation(B, K):
     assert expected.abs().max() > 5.0
 
 
+@pytest.mark.cuda
 def test_kernel_equals_the_torch_observation_on_cuda():
     from conftest import cuda_available
 
