@@ -93,7 +93,7 @@ def test_graphed_projection_matches_the_eager_one_on_cuda():
         assert r[k] <= 1e-5, (k, r[k])
     # zero actions are graphed too; the projector keeps its loop for the next batch of the same
     # lengths (no new capture) and still agrees with the eager projection
-    graphed = PhysicsProjector(None, device="cuda:0")
+    graphed = PhysicsProjector(None, device="cuda:0", config=ProjectorConfig(cuda_graph=True))
     eager = PhysicsProjector(None, device="cuda:0", config=ProjectorConfig(cuda_graph=False))
     graphed.project([_walk(T=12), _jump(T=12)])
     loop = graphed._loop
