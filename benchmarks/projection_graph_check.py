@@ -21,14 +21,21 @@ seconds per projection of both modes, the speed-up, the host-side setup inside e
 (a new loop's reference library, env and first reset, timed once more on its own), the largest
 differences of the simulated root positions and joint rotations [m, quaternion components] and
 of the joint errors [m] (over the warm-up call, with its captures, and the last timed call, a
-restart), and whether the failure frames are equal. Exit code 1 when a difference exceeds
-``--tolerance`` or the failure frames differ; 2 without CUDA. ``--device cpu`` runs the
-comparison where the option is ignored (a dry run of this script).
+restart), and whether the failure frames are equal. Next to them, the rounding envelope: the
+same differences between the eager projection and the eager projection of the motions moved by
+one or two float32 ulps (``--no-envelope`` skips it). The closed loop (policy, contact, resets)
+amplifies any rounding difference over the frames, and torch's reductions may round differently
+inside a graph capture, so at large batch graphed and eager differ by about as much as the
+envelope with nothing wrong (one ulp of the input grows to ~2e-5 m within 20 frames on CPU).
+Exit code 1 when a difference exceeds both ``--tolerance`` and 10x the envelope, or the failure
+frames differ where the envelope's do not; 2 without CUDA. ``--device cpu`` runs the comparison
+where the option is ignored (a dry run of this script).
 """
 
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import json
 import sys
 import time
@@ -62,11 +69,35 @@ def _sync(device: str) -> None:
         torch.cuda.synchronize(device)
 
 
+def perturbed(motions: list[Motion], seed: int = 0) -> list[Motion]:
+    """The motions with every root coordinate moved by a relative 2^-22 (one or two float32
+    ulps, random sign): the smallest change of the input the float32 simulation sees."""
+    rng = np.random.default_rng(seed)
+    out = []
+    for m in motions:
+        sign = rng.choice([-1.0, 1.0], size=m.root_pos.shape)
+        out.append(dataclasses.replace(m, root_pos=m.root_pos * (1 + sign * 2.0 ** -22), meta=dict(m.meta)))
+    return out
+
+
+def _diffs(a, b) -> dict:
+    """Largest differences of two projection results (lists of results: compared pairwise)."""
+    return {"root_pos": max(float(np.abs(x.root_pos - y.root_pos).max()) for r, q in zip(a, b) for x, y in zip(r.motions, q.motions)),
+            "joint_quat": max(float(np.abs(x.joint_quat - y.joint_quat).max()) for r, q in zip(a, b) for x, y in zip(r.motions, q.motions)),
+            "joint_error": max(float(np.abs(r.joint_error - q.joint_error).max()) for r, q in zip(a, b)),
+            "failed_frames_equal": all(r.failed_frames == q.failed_frames for r, q in zip(a, b))}
+
+
 def compare_projection(device: str, batch: int, frames: int, fps: float = 20.0, repeats: int = 1,
                        hidden: tuple[int, ...] = (1024, 1024, 512), seed: int = 0,
-                       observation_kernel: bool = False) -> dict:
+                       observation_kernel: bool = False, envelope: bool = False) -> dict:
     """Eager vs graphed projection of ``batch`` motions of ``frames`` frames: times [s] and differences
-    (``observation_kernel``: both with ``ImitationEnvConfig.observation_kernel``)."""
+    (``observation_kernel``: both with ``ImitationEnvConfig.observation_kernel``).
+
+    ``envelope``: also the rounding envelope, the same differences between the eager projection
+    and the eager projection of the motions changed by an ulp (:func:`perturbed`): the closed
+    loop of policy, contact and resets amplifies any rounding difference, so graphed and eager
+    drift apart at large batch without anything being wrong (``envelope_*`` keys)."""
     torch.manual_seed(seed)
     policy = ActorCritic(observation_dim(1), 75, hidden=hidden)
     motions = motions_of(batch, frames, fps)
@@ -92,16 +123,30 @@ def compare_projection(device: str, batch: int, frames: int, fps: float = 20.0, 
     TrackingLoop(sim_in, policy, proj.env_config, proj.body, device)
     _sync(device)
     out["setup_s"] = time.perf_counter() - t0
-    pairs = list(zip(results[False], results[True]))  # (eager, graphed): warm-up call, last timed call
-    out["root_pos"] = max(float(np.abs(a.root_pos - b.root_pos).max())
-                          for e, g in pairs for a, b in zip(e.motions, g.motions))
-    out["joint_quat"] = max(float(np.abs(a.joint_quat - b.joint_quat).max())
-                            for e, g in pairs for a, b in zip(e.motions, g.motions))
-    out["joint_error"] = max(float(np.abs(e.joint_error - g.joint_error).max()) for e, g in pairs)
-    out["failed_frames_equal"] = all(e.failed_frames == g.failed_frames for e, g in pairs)
-    out["failures"] = int(sum(len(f) for f in pairs[-1][0].failed_frames))
+    d = _diffs([results[False][0], results[False][1]], [results[True][0], results[True][1]])
+    out.update(d)
+    out["failures"] = int(sum(len(f) for f in results[False][1].failed_frames))
+    if envelope:
+        proj = PhysicsProjector(policy, env_config=env_config, device=device, config=ProjectorConfig(cuda_graph=False))
+        e = _diffs([results[False][1]], [proj.project_with_info(perturbed(motions, seed))])
+        out.update({f"envelope_{k}": v for k, v in e.items()})
     out["speedup"] = out["eager_s"] / out["graph_s"]
     return out
+
+
+ENVELOPE_FACTOR = 10.0
+"""How far past the rounding envelope a graphed difference may go: both are one sample of a
+chaotic divergence seeded by rounding, so their sizes agree in order of magnitude, not exactly."""
+
+
+def within(r: dict, tolerance: float, factor: float = ENVELOPE_FACTOR) -> bool:
+    """Whether graphed and eager agree: every difference at most ``tolerance`` or, with an
+    envelope, ``factor`` times it; the failure frames equal (or, with an envelope, differing there too)."""
+    keys = ("root_pos", "joint_quat", "joint_error")
+    if "envelope_root_pos" not in r:
+        return r["failed_frames_equal"] and all(r[k] <= tolerance for k in keys)
+    frames_ok = r["failed_frames_equal"] or not r["envelope_failed_frames_equal"]
+    return frames_ok and all(r[k] <= max(tolerance, factor * r[f"envelope_{k}"]) for k in keys)
 
 
 def main() -> int:
@@ -114,6 +159,8 @@ def main() -> int:
     p.add_argument("--tolerance", type=float, default=1e-4, help="largest allowed absolute difference (default 1e-4)")
     p.add_argument("--observation-kernel", action="store_true",
                    help="both modes with the one-launch observation (ImitationEnvConfig.observation_kernel)")
+    p.add_argument("--no-envelope", action="store_true",
+                   help="skip the rounding envelope (one more eager projection per measurement)")
     p.add_argument("--json", default=None, help="also write the results to this JSON file")
     a = p.parse_args()
     wp.init()
@@ -124,20 +171,24 @@ def main() -> int:
     for sec in a.seconds:
         frames = int(round(sec * a.fps))
         for b in a.batch:
-            r = compare_projection(a.device, b, frames, a.fps, a.repeats, observation_kernel=a.observation_kernel)
+            r = compare_projection(a.device, b, frames, a.fps, a.repeats, observation_kernel=a.observation_kernel,
+                                   envelope=not a.no_envelope)
             rows.append(r)
-            good = r["failed_frames_equal"] and max(r["root_pos"], r["joint_quat"], r["joint_error"]) <= a.tolerance
+            good = within(r, a.tolerance, ENVELOPE_FACTOR)
             ok &= good
             print(f"{a.device} batch {b:4d}  {frames} frames at {a.fps:g} fps ({sec:g} s): eager {r['eager_s']:.3f} s, "
                   f"graph {r['graph_s']:.3f} s per projection (x{r['speedup']:.1f}; host setup {r['setup_s']:.3f} s of each); "
                   f"max |diff| root_pos "
                   f"{r['root_pos']:.3g}, joint_quat {r['joint_quat']:.3g}, joint_error {r['joint_error']:.3g}; "
                   f"failures {r['failures']}, failure frames equal: {r['failed_frames_equal']}"
-                  f"{'' if good else '  MISMATCH'}", flush=True)
+                  + (f"; envelope root_pos {r['envelope_root_pos']:.3g}, joint_quat {r['envelope_joint_quat']:.3g}, "
+                     f"joint_error {r['envelope_joint_error']:.3g}, failure frames equal: {r['envelope_failed_frames_equal']}"
+                     if "envelope_root_pos" in r else "")
+                  + ("" if good else "  MISMATCH"), flush=True)
     if a.json:
         with open(a.json, "w") as f:
             json.dump(rows, f, indent=1)
-    print("OK" if ok else f"MISMATCH (tolerance {a.tolerance})")
+    print("OK" if ok else f"MISMATCH (tolerance {a.tolerance}, or {ENVELOPE_FACTOR:g}x the rounding envelope)")
     return 0 if ok else 1
 
 

@@ -124,22 +124,41 @@ def test_cuda_graph_step_is_ignored_on_cpu():
         ImitationEnvConfig(cuda_graph_step=1)
 
 
+def test_teacher_forced_comparison_and_its_rounding_envelope_on_cpu():
+    """The checking machinery of the CUDA test below, on CPU (where the graph option is ignored,
+    so the two envs are the same eager env): teacher-forced differences are exactly 0, and the
+    rounding envelope (one step from a 1-ulp change of q) is not: the dynamics under random
+    actions and contact amplify one ulp far beyond it."""
+    from env_graph_check import KEYS, compare_graphed_eager, within_envelope
+
+    diff = compare_graphed_eager("cpu", num_envs=16, steps=8, teacher_forced=True)
+    assert all(diff[k] == 0.0 for k in KEYS) and diff["flags_and_counters_equal"]
+    env = diff["envelope"]
+    assert env["q"] > 1e-6 and env["obs"] > 1e-5 and env["joint_error"] > 0
+    assert within_envelope(diff, 0.0)
+    assert not within_envelope({**diff, "q": 2 * env["q"]}, 1e-9)
+
+
 @pytest.mark.cuda
 @pytest.mark.skipif(not cuda_available(), reason="needs a CUDA device")
 def test_graphed_step_matches_the_eager_step_on_cuda():
-    from env_graph_check import compare_graphed_eager
+    from env_graph_check import KEYS, compare_graphed_eager, within_envelope
 
     # 20 steps from the same reset; episodes of 6 steps and a 0.1 m termination bound, so
     # masked resets (truncations and terminations) happen inside the graphed step, and an
-    # eager reset() at step 10 between replays; the graph replays the eager kernels, so the
-    # results agree bitwise in practice: tolerance 1e-5 on floats, exact on flags and counters
-    diff = compare_graphed_eager("cuda:0", num_envs=64, steps=20)
+    # eager reset() at step 10 between replays. Free-running, the two drift apart by rounding
+    # (torch's reductions may round differently inside a capture, and one ulp of q grows to
+    # ~1e-2 in the observations within a step), so each step is compared from equal states
+    # (teacher-forced): within 1e-5 or the one-ulp rounding envelope of that step, flags and
+    # counters exactly equal.
+    free = compare_graphed_eager("cuda:0", num_envs=64, steps=20)
+    print(free)
+    assert free["num_graphs"] == 2 and free["static_outputs"]
+    assert free["ended"] > free["terminated"] > 0  # both truncations and terminations
+    diff = compare_graphed_eager("cuda:0", num_envs=64, steps=20, teacher_forced=True)
     print(diff)
-    assert diff["num_graphs"] == 2 and diff["static_outputs"]
-    assert diff["ended"] > diff["terminated"] > 0  # both truncations and terminations
-    assert diff["flags_and_counters_equal"]
-    for k in ("obs", "reward", "final_obs", "joint_error", "log", "q"):
-        assert diff[k] <= 1e-5, (k, diff[k])
+    assert diff["num_graphs"] == 2 and diff["static_outputs"] and diff["flags_and_counters_equal"]
+    assert within_envelope(diff, 1e-5), {k: (diff[k], diff["envelope"][k]) for k in KEYS}
 
 
 class _StaticPointMass:
