@@ -36,10 +36,9 @@ run observation_time "${T_OBS:-120}" $py benchmarks/observation_time.py --device
 run sim_throughput "${T_SIM:-300}" $py benchmarks/sim_throughput.py --cuda-only --quick --engines ours mujoco_warp
 run physdiff_speed "${T_SPEED:-300}" $py benchmarks/physdiff_speed.py --device cuda --batches 1,16,256 --steps 50,1000
 run physdiff_speed_196 "${T_SPEED196:-120}" $py benchmarks/physdiff_speed.py --device cuda --batches 1 --steps 50 --seconds 9.8
-run physdiff_speed_graph "${T_SPEED:-300}" $py benchmarks/physdiff_speed.py --device cuda --batches 1,16,256 --steps 50,1000 --projector-cuda-graph
-run physdiff_speed_196_graph "${T_SPEED196:-120}" $py benchmarks/physdiff_speed.py --device cuda --batches 1 --steps 50 --seconds 9.8 --projector-cuda-graph
-run physdiff_speed_graph_obs "${T_SPEED:-300}" $py benchmarks/physdiff_speed.py --device cuda --batches 1,16,256 --steps 50,1000 --projector-cuda-graph --observation-kernel
-run physdiff_speed_196_graph_obs "${T_SPEED196:-120}" $py benchmarks/physdiff_speed.py --device cuda --batches 1 --steps 50 --seconds 9.8 --projector-cuda-graph --observation-kernel
+run physdiff_speed_eager "${T_SPEED:-300}" $py benchmarks/physdiff_speed.py --device cuda --batches 1,16,256 --steps 50,1000 --eager-projection --torch-observation
+run physdiff_speed_196_eager "${T_SPEED196:-120}" $py benchmarks/physdiff_speed.py --device cuda --batches 1 --steps 50 --seconds 9.8 --eager-projection --torch-observation
+run physdiff_speed_196_torch_obs "${T_SPEED196:-120}" $py benchmarks/physdiff_speed.py --device cuda --batches 1 --steps 50 --seconds 9.8 --torch-observation
 run diffusion_speed "${T_DIFF:-300}" $py benchmarks/diffusion_speed.py --device cuda --baseline --compile off
 run diffusion_speed_compiled "${T_DIFF:-300}" $py benchmarks/diffusion_speed.py --device cuda --compile on --no-sample
 echo "tables in $out"

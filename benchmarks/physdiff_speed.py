@@ -12,7 +12,6 @@ encoder) is not timed.
 from __future__ import annotations
 
 import argparse
-import dataclasses
 import time
 
 import torch
@@ -32,16 +31,15 @@ def main() -> None:
     p.add_argument("--schedule", default="end4", help="PhysDiff's schedule")
     p.add_argument("--repeats", type=int, default=1, help="timed calls per cell (the mean is reported)")
     p.add_argument("--quick", action="store_true", help="batches 1,16 at 50 steps and batch 1 at 1000 steps")
-    p.add_argument("--projector-cuda-graph", action="store_true",
-                   help="replay each projection control step as one CUDA graph (ProjectorConfig.cuda_graph)")
-    p.add_argument("--observation-kernel", action="store_true",
-                   help="the projection's observations in one kernel (ImitationEnvConfig.observation_kernel)")
+    p.add_argument("--eager-projection", action="store_true",
+                   help="launch the projection's kernels one by one (ProjectorConfig.cuda_graph=False; CUDA graphs are the default)")
+    p.add_argument("--torch-observation", action="store_true",
+                   help="the projection's observations with torch operators (ProjectorConfig.observation_kernel=False)")
     args = p.parse_args()
     gen = MotionGenerator.from_checkpoint(args.weights or None, device=args.device)
     proj = PhysicsProjector(device="cuda:0" if args.device == "cuda" else args.device,
-                            config=ProjectorConfig(cuda_graph=args.projector_cuda_graph))
-    if args.observation_kernel:
-        proj.env_config = dataclasses.replace(proj.env_config, observation_kernel=True)
+                            config=ProjectorConfig(cuda_graph=not args.eager_projection,
+                                                   observation_kernel=not args.torch_observation))
     action = gen.bundle.actions[0] if gen.model.config.num_actions else None
     text = None if action else "a person walks forward"
     cells = [(b, s) for s in map(int, args.steps.split(",")) for b in map(int, args.batches.split(","))]
@@ -62,7 +60,7 @@ def main() -> None:
 
     run(1, 2, "end1")  # warm-up
     print(f"{args.seconds:g} s motions, {'action ' + action if action else 'text'}; device {args.device}; "
-          f"torch threads {torch.get_num_threads()}; projector cuda_graph={proj.config.cuda_graph}, observation_kernel={proj.env_config.observation_kernel}\n")
+          f"torch threads {torch.get_num_threads()}; projector cuda_graph={proj.config.cuda_graph and args.device == 'cuda'}, observation_kernel={proj.env_config.observation_kernel}\n")
     print(f"| batch | steps | kinematic [s] | PhysDiff {args.schedule} [s] | ratio | projection share |\n"
           "|---:|---:|---:|---:|---:|---:|")
     for b, st in cells:

@@ -106,7 +106,7 @@ def compare_projection(device: str, batch: int, frames: int, fps: float = 20.0, 
     env_config = ImitationEnvConfig(observation_kernel=observation_kernel)
     results = {}
     for graph in (False, True):
-        proj = PhysicsProjector(policy, env_config=env_config, device=device, config=ProjectorConfig(cuda_graph=graph))
+        proj = PhysicsProjector(policy, env_config=env_config, device=device, config=ProjectorConfig(cuda_graph=graph, observation_kernel=observation_kernel))
         first = proj.project_with_info(motions)  # warm-up (graphed: the captures)
         _sync(device)
         t0 = time.perf_counter()
@@ -127,7 +127,7 @@ def compare_projection(device: str, batch: int, frames: int, fps: float = 20.0, 
     out.update(d)
     out["failures"] = int(sum(len(f) for f in results[False][1].failed_frames))
     if envelope:
-        proj = PhysicsProjector(policy, env_config=env_config, device=device, config=ProjectorConfig(cuda_graph=False))
+        proj = PhysicsProjector(policy, env_config=env_config, device=device, config=ProjectorConfig(cuda_graph=False, observation_kernel=observation_kernel))
         e = _diffs([results[False][1]], [proj.project_with_info(perturbed(motions, seed))])
         out.update({f"envelope_{k}": v for k, v in e.items()})
     out["speedup"] = out["eager_s"] / out["graph_s"]

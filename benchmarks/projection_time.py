@@ -201,7 +201,7 @@ def main() -> None:
     torch.manual_seed(0)
     policy = ActorCritic(observation_dim(1), 75)
     base = [resample_motion(m, a.fps) for m in synthetic_motions(8, T=int(a.frames * 30 / a.fps) + 1)]
-    config = ProjectorConfig(cuda_graph=not a.no_cuda_graph)  # this benchmark graphs by default
+    config = ProjectorConfig(cuda_graph=not a.no_cuda_graph, observation_kernel=a.observation_kernel)
     for dev in devices:
         env_config = ImitationEnvConfig(observation_kernel=a.observation_kernel)
         proj = PhysicsProjector(policy, env_config=env_config, device=dev, config=config)

@@ -65,7 +65,7 @@ def test_cuda_graph_is_ignored_on_cpu():
     for a, b in zip(*(r.simulated for r in rolls)):
         assert np.array_equal(a.root_pos, b.root_pos) and np.array_equal(a.joint_quat, b.joint_quat)
     assert TrackingLoop(ins, policy, ImitationEnvConfig(), default_body(), "cpu", cuda_graph=True).graphs is None
-    assert ProjectorConfig().cuda_graph is False  # until checked on a GPU
+    assert ProjectorConfig().cuda_graph is True and ProjectorConfig().observation_kernel is True
     with pytest.raises(ValueError, match="ProjectorConfig.cuda_graph: expected a bool"):
         ProjectorConfig(cuda_graph=1)
     with pytest.raises(ValueError, match="cuda_graph: expected a bool"):

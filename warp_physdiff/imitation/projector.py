@@ -14,7 +14,7 @@ rotations on the simulated body's skeleton, SMPL order); each also carries ``met
 ``meta["physics_failed_frames"]`` (frames, at the input's fps, where it was reset).
 
 On CUDA each control step (observation, policy mean, env step, failure check and reset,
-recording) is one CUDA graph replay (``ProjectorConfig.cuda_graph``, off by default until checked on a GPU;
+recording) is one CUDA graph replay (``ProjectorConfig.cuda_graph``, on by default; ``False`` for the eager loop;
 :class:`~warp_physdiff.imitation.tracking.TrackingLoop`, ``docs/projection_graph.md``); the loop
 makes no host sync until the end of each batch. The last batch's loop (env, buffers, graphs)
 is kept and restarted on the next batch of the same motion lengths, so PhysDiff's repeated
@@ -25,6 +25,8 @@ reference, no residual wrench -- a baseline for tests and comparisons, not PhysD
 """
 
 from __future__ import annotations
+
+import dataclasses
 
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -55,14 +57,20 @@ class ProjectorConfig:
     """seed of the action noise when not deterministic"""
     residual: bool = True
     """apply the policy's residual root wrench (False zeroes it: a diagnostic, not PhysDiff's projection)"""
-    cuda_graph: bool = False
+    cuda_graph: bool = True
     """on CUDA, replay each control step as one CUDA graph (deterministic or zero actions; see
-    docs/projection_graph.md); ignored on CPU. Off by default until checked on a GPU
-    (``benchmarks/projection_graph_check.py``)"""
+    docs/projection_graph.md); ignored on CPU. Checked against the eager loop on an H200
+    (``benchmarks/projection_graph_check.py``): bitwise equal at 1 and 8 motions, 8-10x faster
+    at one motion"""
+    observation_kernel: bool = True
+    """compute the policy's observations in one Warp launch (``ImitationEnvConfig.observation_kernel``,
+    equal to the torch operators within float32 rounding) whatever the policy's env settings say;
+    False keeps the env settings' choice"""
 
     def __post_init__(self) -> None:
-        if not isinstance(self.cuda_graph, bool):
-            raise ValueError(f"ProjectorConfig.cuda_graph: expected a bool, got {self.cuda_graph!r}")
+        for name in ("cuda_graph", "observation_kernel"):
+            if not isinstance(getattr(self, name), bool):
+                raise ValueError(f"ProjectorConfig.{name}: expected a bool, got {getattr(self, name)!r}")
 
 
 @dataclass
@@ -106,6 +114,8 @@ class PhysicsProjector:
             if env_config is None:
                 env_config = loaded_cfg
         self.env_config = env_config or ImitationEnvConfig()
+        if config.observation_kernel and not self.env_config.observation_kernel:
+            self.env_config = dataclasses.replace(self.env_config, observation_kernel=True)
         self.policy = policy
         self._loop: TrackingLoop | None = None
         """the last graphed batch's tracking loop (CUDA), restarted on batches of the same lengths"""
