@@ -17,7 +17,7 @@ import torch
 from warp_physdiff.cli import main
 from warp_physdiff.diffusion.checkpoint import save_checkpoint
 from warp_physdiff.imitation.export import SHIPPED_POLICY, export_policy, load_policy
-from warp_physdiff.imitation.projector import PhysicsProjector
+from warp_physdiff.imitation.projector import PhysicsProjector, ProjectorConfig
 
 from conftest import REPO
 
@@ -124,9 +124,11 @@ def test_export_policy_matches_the_checkpoint(tmp_path, capsys):
     assert cfg_e == cfg_c and info["epoch"] == RUN_EPOCH
     obs = torch.randn(16, full.obs_dim, generator=torch.Generator().manual_seed(0)) * 2
     torch.testing.assert_close(exported.act(obs), full.act(obs), rtol=0, atol=0)
-    # the projector takes the exported folder (its env config included) and ships it by default
+    # the projector takes the exported folder (its env config included; the observation in one
+    # launch, ProjectorConfig.observation_kernel) and ships it by default
     proj = PhysicsProjector(tmp_path / "pol")
-    assert proj.env_config == cfg_c and proj.policy_info["epoch"] == RUN_EPOCH
+    assert proj.env_config == dataclasses.replace(cfg_c, observation_kernel=True) and proj.policy_info["epoch"] == RUN_EPOCH
+    assert PhysicsProjector(tmp_path / "pol", config=ProjectorConfig(observation_kernel=False)).env_config == cfg_c
     shipped = PhysicsProjector()
     assert shipped.policy_info["source"] == str(SHIPPED_POLICY)
     torch.testing.assert_close(shipped.policy.act(obs), full.act(obs), rtol=0, atol=0)

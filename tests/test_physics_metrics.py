@@ -98,6 +98,11 @@ def test_skating_foot_known_displacement():
     r = pm.physics_metrics(m)
     np.testing.assert_allclose(r.skate[0], 1000 * v / 20.0, atol=1e-9)
     np.testing.assert_allclose(r.phys_err[0], r.skate[0], atol=1e-9)
+    np.testing.assert_allclose(r.skate_touching[0], r.skate[0], atol=1e-9)  # the sliding foot is on the ground
+    # raised 1 cm: still in contact by the 2 cm rule, so the same Skate, but none of it touching
+    up = pm.physics_metrics(Motion(20.0, m.root_pos + np.array([0, 0, 0.01]), q))
+    np.testing.assert_allclose(up.skate[0], 1000 * v / 20.0, atol=1e-9)
+    assert up.skate_touching[0] == 0.0 and up.mean()["Skate (feet touching)"] == 0.0
     # the same motion at 30 fps is resampled to 20 fps: same per-pair displacement
     root30 = np.zeros((18, 3))
     root30[:, 0] = v * np.arange(18) / 30.0

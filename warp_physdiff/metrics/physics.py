@@ -97,6 +97,10 @@ class PhysicsMetrics:
         flight_fraction: (N,) fraction of frames inside flight phases.
         contact_fraction: (N,) fraction of frame pairs with at least one foot in contact.
         num_frames: (N,) frames of each motion at the metrics' rate.
+        skate_touching: (N,) the part of ``skate`` from feet whose body touches the ground (lowest
+            point at most the tolerance, 5 mm) in both frames [mm]; the rest, ``skate -
+            skate_touching``, is from feet in contact by the 2 cm rule but hovering above 5 mm
+            (a low swing foot), the diagnosis of where a motion's Skate comes from.
     """
 
     penetrate: np.ndarray
@@ -107,6 +111,7 @@ class PhysicsMetrics:
     flight_fraction: np.ndarray
     contact_fraction: np.ndarray
     num_frames: np.ndarray
+    skate_touching: np.ndarray
 
     def mean(self) -> dict[str, float]:
         """Means over motions (each motion weighs the same), keyed as in the paper's tables."""
@@ -118,6 +123,7 @@ class PhysicsMetrics:
             "Float (all frames)": float(np.mean(self.float_all)),
             "Flight frames": float(np.mean(self.flight_fraction)),
             "Contact pairs": float(np.mean(self.contact_fraction)),
+            "Skate (feet touching)": float(np.mean(self.skate_touching)),
         }
 
     @staticmethod
@@ -313,6 +319,8 @@ def physics_metrics_arrays(joints, global_quat, fps: float, body: BodySpec | Non
     disp = np.linalg.norm(feet[:, 1:] - feet[:, :-1], axis=-1)  # (N, T-1, 4)
     n_c = both.sum(-1)
     skate_t = np.where(n_c > 0, (disp * both).sum(-1) / np.maximum(n_c, 1), 0.0)
+    touching = both & (np.maximum(body_low[:, 1:], body_low[:, :-1])[..., list(FOOT_BODIES)] <= cfg.tolerance)
+    touch_t = np.where(n_c > 0, (disp * touching).sum(-1) / np.maximum(n_c, 1), 0.0)
     mm = 1000.0
     p, f, s = pen.mean(1) * mm, flo_sup.mean(1) * mm, skate_t.mean(1) * mm
     return PhysicsMetrics(
@@ -324,6 +332,7 @@ def physics_metrics_arrays(joints, global_quat, fps: float, body: BodySpec | Non
         flight_fraction=flight.mean(1),
         contact_fraction=(n_c > 0).mean(1),
         num_frames=np.full(N, T),
+        skate_touching=touch_t.mean(1) * mm,
     )
 
 
