@@ -3,7 +3,8 @@
 Experiments (``--experiment``):
 
 - ``text``: text-to-motion on the test split: real motion, kinematic only, PhysDiff End 4 Space 1,
-  post-processing x1 and x3 -- FID, R-Precision, Penetrate, Float, Skate, Phys-Err;
+  post-processing x1 and x3 -- FID, R-Precision, Penetrate, Float, Skate (and the part of it from
+  feet touching the ground, ``PhysicsMetrics.skate_touching``), Phys-Err;
 - ``action``: action-to-motion, same rows -- Accuracy, FID, Phys-Err;
 - ``steps``: number of projection steps (End N Space 1, removed from the earliest steps first)
   -- FID, R-Precision top-3 and Phys-Err, with a PNG plot (``--plot``);
@@ -190,7 +191,7 @@ def main() -> None:
                 else:
                     q = text_scores(feats, caps, rep)
                 m = pm.mean()
-                reps.append({**{k: float(v) for k, v in q.items()}, **{k: m[k] for k in ("Penetrate", "Float", "Skate", "Phys-Err")},
+                reps.append({**{k: float(v) for k, v in q.items()}, **{k: m[k] for k in ("Penetrate", "Float", "Skate", "Skate (feet touching)", "Phys-Err")},
                              "success": float(ok.mean()) if sched not in (None, "none") else None, "seconds": secs})
             row = {"row": name, "schedule": sched, "repeats": [dict(r) for r in reps]}
             for k in reps[0]:
@@ -207,17 +208,19 @@ def main() -> None:
         out_rows[exp] = rows
         print(f"\n### {exp}\n")
         if exp == "action":
-            print("| | Accuracy | FID | Penetrate | Float | Skate | Phys-Err | projection ok |\n|---|---:|---:|---:|---:|---:|---:|---:|")
-            for r in rows:
-                print(f"| {r['row']} | {cell(r, 'Accuracy', 3)} | {cell(r, 'FID', 2)} | {cell(r, 'Penetrate', 1)} | "
-                      f"{cell(r, 'Float', 1)} | {cell(r, 'Skate', 1)} | {cell(r, 'Phys-Err', 1)} | {cell(r, 'success', 2)} |")
-        else:
-            print("| | FID | R-Prec top-1 | top-3 | Penetrate | Float | Skate | Phys-Err | projection ok |\n"
+            print("| | Accuracy | FID | Penetrate | Float | Skate | of it touching | Phys-Err | projection ok |\n"
                   "|---|---:|---:|---:|---:|---:|---:|---:|---:|")
             for r in rows:
+                print(f"| {r['row']} | {cell(r, 'Accuracy', 3)} | {cell(r, 'FID', 2)} | {cell(r, 'Penetrate', 1)} | "
+                      f"{cell(r, 'Float', 1)} | {cell(r, 'Skate', 1)} | {cell(r, 'Skate (feet touching)', 1)} | "
+                      f"{cell(r, 'Phys-Err', 1)} | {cell(r, 'success', 2)} |")
+        else:
+            print("| | FID | R-Prec top-1 | top-3 | Penetrate | Float | Skate | of it touching | Phys-Err | projection ok |\n"
+                  "|---|---:|---:|---:|---:|---:|---:|---:|---:|---:|")
+            for r in rows:
                 print(f"| {r['row']} | {cell(r, 'FID', 2)} | {cell(r, 'R-Prec top-1', 3)} | {cell(r, 'R-Prec top-3', 3)} | "
-                      f"{cell(r, 'Penetrate', 1)} | {cell(r, 'Float', 1)} | {cell(r, 'Skate', 1)} | {cell(r, 'Phys-Err', 1)} | "
-                      f"{cell(r, 'success', 2)} |")
+                      f"{cell(r, 'Penetrate', 1)} | {cell(r, 'Float', 1)} | {cell(r, 'Skate', 1)} | "
+                      f"{cell(r, 'Skate (feet touching)', 1)} | {cell(r, 'Phys-Err', 1)} | {cell(r, 'success', 2)} |")
         print()
         if exp == "steps" and args.plot:
             import matplotlib
