@@ -420,6 +420,23 @@ class PhysDiffSampler:
                                      self.config.ik, extend=1, keep_rotations=self.config.keep_rotations)
         return self._project_motions(kin, rows)
 
+    def project_x0(self, x0: torch.Tensor, frames: Sequence[int]):
+        """The projection hook's work at one scheduled step: the raw x0 prediction (B, T, 263)
+        whose sample ``b`` has ``frames[b]`` valid rows, projected (:meth:`project_features`).
+
+        Returns:
+            ``(x0_new, motions, features, success, failed_frames)``: ``x0`` with each sample's
+            valid rows replaced by its projection's features (the padding rows kept), then as
+            :meth:`project_features`.
+        """
+        n = len(frames)
+        feats = [x0[b, :frames[b]] for b in range(n)]
+        motions, new, ok, failed = self.project_features(feats)
+        out = x0.clone()
+        for b in range(n):
+            out[b, :frames[b]] = torch.as_tensor(new[b], dtype=x0.dtype, device=x0.device)
+        return out, motions, new, ok, failed
+
     def _project_motions(self, kin: list[Motion], rows: list[int]):
         res = self.projector.project_with_info(kin)
         feats = motions_to_features(res.motions, rows)
@@ -455,11 +472,7 @@ class PhysDiffSampler:
 
         def hook(x0: torch.Tensor, i: int, t: int) -> torch.Tensor:
             t0 = time.perf_counter()
-            feats = [x0[b, :frames[b]] for b in range(n)]
-            motions, new, ok, failed = self.project_features(feats)
-            out = x0.clone()
-            for b in range(n):
-                out[b, :frames[b]] = torch.as_tensor(new[b], dtype=x0.dtype, device=x0.device)
+            out, motions, new, ok, failed = self.project_x0(x0, frames)
             state["count"] += 1
             state["success"] &= ok
             state["last"] = (i, motions, new, ok, failed)
