@@ -115,6 +115,8 @@ class StageClock:
 
 
 def _resample_stage(motion, fps, *a, **k):
+    if isinstance(fps, (list, tuple)):
+        fps = fps[0] if fps else 30.0
     return "resample 20 -> 30 fps" if abs(float(fps) - 30.0) < 1e-9 else "resample 30 -> 20 fps"
 
 

@@ -100,7 +100,8 @@ def test_graphed_projection_matches_the_eager_one_on_cuda():
     assert loop is not None and loop.graphs.num_graphs == 2
     second = [_jump(T=12), _walk(T=12)]
     g, e = graphed.project_with_info(second), eager.project_with_info(second)
-    assert graphed._loop is loop and loop.graphs.num_graphs == 2 and eager._loop is None
+    assert graphed._loop is loop and loop.graphs.num_graphs == 2
+    assert eager._loop is not None and eager._loop.graphs is None  # the eager loop is kept too
     assert g.failed_frames == e.failed_frames and g.failed_frames[0][:1] == [5]
     for a, b in zip(g.motions, e.motions):
         assert np.abs(a.root_pos - b.root_pos).max() <= 1e-5

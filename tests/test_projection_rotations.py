@@ -167,13 +167,13 @@ def test_projector_residual_flag_reaches_the_rollout(monkeypatch):
     from warp_physdiff.imitation.projector import PhysicsProjector, ProjectorConfig
 
     seen = []
-    real = projector_mod.track_clips
 
-    def spy(*a, **kw):
-        seen.append(kw.get("residual"))
-        return real(*a, **kw)
+    class Spy(projector_mod.TrackingLoop):
+        def __init__(self, *a, **kw):
+            super().__init__(*a, **kw)
+            seen.append(self.residual)
 
-    monkeypatch.setattr(projector_mod, "track_clips", spy)
+    monkeypatch.setattr(projector_mod, "TrackingLoop", Spy)
     m = _twisted_motion(T=6, fps=30.0)
     for residual in (True, False):
         PhysicsProjector(None, config=ProjectorConfig(residual=residual)).project([m])

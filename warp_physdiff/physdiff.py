@@ -44,7 +44,8 @@ from .metrics.physics import PhysicsMetrics, PhysicsMetricsConfig, physics_metri
 from .motion import humanml3d
 from .motion import rotations as rot
 from .motion.ik import IKConfig, ik_from_joints
-from .motion.motion import Motion
+from .motion.motion import Motion, forward_kinematics
+from .motion.ops import resample_batch
 
 __all__ = ["DEFAULT_SOLE_OFFSET", "ProjectionSchedule", "PhysDiffConfig", "SampleResult", "PhysDiffSampler",
            "features_to_ik_motions", "motions_to_features", "check_output_path", "save_result", "metrics_table"]
@@ -202,6 +203,64 @@ def features_to_ik_motions(features: Sequence[np.ndarray], fps: float, offsets: 
     Returns:
         one Motion of ``L_i + extend`` frames at ``fps`` per sample (Z up, world frame).
     """
+    feats = []
+    for i, f in enumerate(features):
+        f = f.detach().cpu().double().numpy() if isinstance(f, torch.Tensor) else np.asarray(f, dtype=np.float64)
+        if f.ndim != 2 or f.shape[1] != humanml3d.FEATURE_DIM:
+            raise ValueError(f"features[{i}]: expected shape (L, {humanml3d.FEATURE_DIM}), got {f.shape}")
+        feats.append(f)
+    if not all(np.isfinite(f).all() for f in feats):
+        return _features_to_ik_motions_each(feats, fps, offsets, sole_offset, ik, extend, keep_rotations)  # its errors
+    groups: dict[int, list[int]] = {}
+    for i, f in enumerate(feats):
+        groups.setdefault(len(f), []).append(i)
+    res: dict[int, Motion] = {}
+    for idx in groups.values():
+        # the samples of one length together: the same arithmetic as sample by sample
+        j, r = _features_to_joints_batch(np.stack([feats[i] for i in idx]), sole_offset, extend, keep_rotations)
+        root, q = ik_from_joints(j, offsets, ik, prior_quat=r)
+        for k, i in enumerate(idx):
+            res[i] = Motion(fps, root[k], q[k], offsets)
+    return [res[i] for i in range(len(feats))]
+
+
+def _features_to_joints_batch(f: np.ndarray, sole_offset: float, extend: int, keep_rotations: bool):
+    """World joints (n, L + extend, 22, 3) [m] and, with ``keep_rotations``, the features' own
+    local rotations (n, L + extend, 22, 4) (else None) of raw features (n, L, 263) float64, finite:
+    :func:`features_to_ik_motions`' per-sample work on a batch of one length."""
+    j = humanml3d.features_to_joints(f, sole_offset)
+    r = _feature_rotations_batch(f) if keep_rotations else None
+    if extend > 0:
+        v = _last_row_joint_step_batch(f)
+        j = np.concatenate([j, j[:, -1:] + v[:, None] * np.arange(1, extend + 1)[None, :, None, None]], 1)
+        if r is not None:
+            r = np.concatenate([r, np.repeat(r[:, -1:], extend, 1)], 1)
+    return j, r
+
+
+def _feature_rotations_batch(f: np.ndarray) -> np.ndarray:
+    """:func:`~warp_physdiff.motion.humanml3d.feature_rotations` of finite raw features (n, T, 263):
+    (n, T, 22, 4) w-x-y-z, sign-continuous in time."""
+    n, T = f.shape[:2]
+    J = humanml3d.NUM_JOINTS
+    quat = rot.quat_identity((n, T, J))
+    R_yup = rot.sixd_to_matrix(f[:, :, humanml3d.FEATURE_SLICES["rot6d"]].reshape(n, T, J - 1, 6))
+    P = humanml3d._P
+    quat[:, :, 1:] = rot.matrix_to_quat(P.T @ R_yup @ P)
+    return rot.quat_continuous(quat, axis=1)
+
+
+def _last_row_joint_step_batch(f: np.ndarray) -> np.ndarray:
+    """:func:`_last_row_joint_step` of raw features (n, L, 263): (n, 22, 3) [m]."""
+    r_rot, _ = humanml3d.recover_root_rot_pos(f)
+    J = humanml3d.NUM_JOINTS
+    vel = f[:, -1, humanml3d.FEATURE_SLICES["local_vel"]].reshape(-1, J, 3)
+    v = rot.quat_rotate(np.broadcast_to(rot.quat_conj(r_rot[:, -1])[:, None], vel.shape[:-1] + (4,)), vel)  # Y up
+    return np.stack([v[..., 2], v[..., 0], v[..., 1]], -1)
+
+
+def _features_to_ik_motions_each(features, fps, offsets, sole_offset, ik, extend, keep_rotations) -> list[Motion]:
+    """:func:`features_to_ik_motions` sample by sample (the reference of the batched path)."""
     groups: dict[int, list[int]] = {}
     joints_all, rots_all = [], []
     for i, f in enumerate(features):
@@ -240,9 +299,24 @@ def _last_row_joint_step(features: np.ndarray) -> np.ndarray:
 def motions_to_features(motions: Sequence[Motion], num_rows: Sequence[int]) -> list[np.ndarray]:
     """HumanML3D features of motions at the features' rate, ``num_rows[i]`` rows each (a motion
     short of ``num_rows[i] + 1`` frames is padded with its last frame)."""
+    motions, num_rows = list(motions), list(num_rows)
+    cfg = humanml3d.FeatureConfig()
+    at_rate = resample_batch(motions, cfg.fps)
+    groups: dict[int, list[int]] = {}
+    for i, m in enumerate(at_rate):
+        if m.num_frames < 2:
+            raise ValueError(f"motion: expected at least 2 frames at {cfg.fps} fps, got {m.num_frames}")
+        groups.setdefault(m.num_frames, []).append(i)
+    raw: list[np.ndarray | None] = [None] * len(motions)
+    for idx in groups.values():
+        # the motions of one length together: the same arithmetic as humanml3d.motion_to_features
+        quat = np.stack([at_rate[i].joint_quat for i in idx])
+        joints, _ = forward_kinematics(np.stack([at_rate[i].root_pos for i in idx]), quat,
+                                       np.stack([at_rate[i].offsets for i in idx])[:, None])
+        for k, f in zip(idx, humanml3d.joints_to_features_batch(joints, quat, cfg)):
+            raw[k] = f
     out = []
-    for i, (m, n) in enumerate(zip(motions, num_rows)):
-        f, _ = humanml3d.motion_to_features(m)
+    for f, n in zip(raw, num_rows):
         if len(f) < n:
             f = np.concatenate([f, np.repeat(f[-1:], n - len(f), 0)], 0)
         out.append(f[:n].astype(np.float32))

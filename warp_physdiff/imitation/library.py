@@ -148,6 +148,36 @@ def _rot_rate(q: np.ndarray, fps: float, world: bool) -> np.ndarray:
     return w if world else rot.quat_rotate_inv(q, w)
 
 
+def _reference_arrays(motions: list[Motion], lengths: np.ndarray, fps: float, offsets: np.ndarray) -> dict[str, np.ndarray]:
+    """The fields of :class:`ReferenceFrames` (float64 numpy, ``[F, ...]``, the clips concatenated
+    in order) of ``motions``. Clips of one length are computed together, time-first ``(T, n, ...)``:
+    every operation is elementwise across clips, so the values are those of clip-by-clip work."""
+    order = skeleton.DFS_TO_SMPL
+    J = skeleton.NUM_JOINTS
+    F = int(lengths.sum())
+    shapes = {"root_pos": (3,), "root_quat": (4,), "local_quat": (J, 4), "body_pos": (J, 3), "body_quat": (J, 4),
+              "body_lin_vel": (J, 3), "body_ang_vel": (J, 3), "root_ang_vel_local": (3,), "joint_ang_vel": (J - 1, 3)}
+    cols = {k: np.empty((F,) + v) for k, v in shapes.items()}
+    starts = np.concatenate([[0], np.cumsum(lengths)[:-1]])
+    groups: dict[int, list[int]] = {}
+    for i, n in enumerate(lengths):
+        groups.setdefault(int(n), []).append(i)
+    for T, idx in groups.items():
+        root = np.stack([motions[i].root_pos for i in idx], 1)  # (T, n, 3)
+        local = rot.quat_continuous(np.stack([motions[i].joint_quat for i in idx], 1), axis=0)
+        pos, glob = forward_kinematics(root, local, offsets)
+        glob = rot.quat_continuous(glob, axis=0)
+        local, pos, glob = local[:, :, order], pos[:, :, order], glob[:, :, order]
+        vals = {"root_pos": root, "root_quat": local[:, :, 0], "local_quat": local, "body_pos": pos,
+                "body_quat": glob, "body_lin_vel": _central(pos, fps), "body_ang_vel": _rot_rate(glob, fps, world=True),
+                "root_ang_vel_local": _rot_rate(local[:, :, 0], fps, world=False),
+                "joint_ang_vel": _rot_rate(local[:, :, 1:], fps, world=False)}
+        rows = (starts[idx][None, :] + np.arange(T)[:, None]).reshape(-1)  # (T * n,) time-major
+        for k, v in vals.items():
+            cols[k][rows] = v.reshape((T * len(idx),) + shapes[k])
+    return cols
+
+
 def load_corpus_motions(corpus: str | Path, split: str = "train", max_clips: int | None = None,
                         exclude_mirrored: bool = False) -> list[Motion]:
     """The motions of one split of a corpus folder (``index.json`` + ``motions/<id>.npz``), or of
@@ -253,33 +283,37 @@ class MotionLibrary:
         self.fps = fps
         self.device = torch.device(device)
         self.names = [m.name for m in motions]
-        order = skeleton.DFS_TO_SMPL
-        cols: dict[str, list[np.ndarray]] = {f.name: [] for f in fields(ReferenceFrames)}
-        for m in motions:
-            local = rot.quat_continuous(m.joint_quat, axis=0)
-            pos, glob = forward_kinematics(m.root_pos, local, offsets)
-            glob = rot.quat_continuous(glob, axis=0)
-            local, pos, glob = local[:, order], pos[:, order], glob[:, order]
-            cols["root_pos"].append(m.root_pos)
-            cols["root_quat"].append(local[:, 0])
-            cols["local_quat"].append(local)
-            cols["body_pos"].append(pos)
-            cols["body_quat"].append(glob)
-            cols["body_lin_vel"].append(_central(pos, fps))
-            cols["body_ang_vel"].append(_rot_rate(glob, fps, world=True))
-            cols["root_ang_vel_local"].append(_rot_rate(local[:, 0], fps, world=False))
-            cols["joint_ang_vel"].append(_rot_rate(local[:, 1:], fps, world=False))
+        lengths = np.array([m.num_frames for m in motions], dtype=np.int64)
+        self._offsets = np.array(offsets, dtype=np.float64)
         self.data = ReferenceFrames(**{
-            k: torch.as_tensor(np.concatenate(v, 0), dtype=torch.float32, device=self.device) for k, v in cols.items()
+            k: torch.as_tensor(v, dtype=torch.float32, device=self.device)
+            for k, v in _reference_arrays(motions, lengths, fps, offsets).items()
         })
         self.device = self.data.root_pos.device  # with its index ("cuda" -> "cuda:0")
-        lengths = np.array([m.num_frames for m in motions], dtype=np.int64)
         self.clip_length = torch.as_tensor(lengths, device=self.device)
         self.clip_offset = torch.as_tensor(np.concatenate([[0], np.cumsum(lengths)[:-1]]), device=self.device)
         # start frames: every frame with a successor; cumulative counts for sampling
         starts = lengths - 1
         self._start_cum = torch.as_tensor(np.cumsum(starts), device=self.device)
         self._num_starts = int(starts.sum())
+
+    def refill(self, motions: list[Motion]) -> None:
+        """Replace the clips by ``motions`` of the same number, lengths and fps, writing their
+        reference data into this library's tensors in place (the tensors, and CUDA graphs that
+        read them, stay valid); the values are those a new library of ``motions`` would hold."""
+        lengths = [m.num_frames for m in motions] if isinstance(motions, (list, tuple)) else None
+        if lengths != self.clip_length.tolist():
+            raise ValueError(f"motions: expected {self.num_clips} motions of lengths {self.clip_length.tolist()}, "
+                             f"got {lengths if lengths is not None else type(motions).__name__}")
+        for i, m in enumerate(motions):
+            if not isinstance(m, Motion):
+                raise ValueError(f"motions[{i}]: expected a Motion, got {type(m).__name__}")
+            if m.fps != self.fps:
+                raise ValueError(f"motions[{i}]: expected {self.fps} fps, got {m.fps}")
+        arrays = _reference_arrays(motions, np.array(lengths, dtype=np.int64), self.fps, self._offsets)
+        for k, v in arrays.items():
+            getattr(self.data, k).copy_(torch.as_tensor(v, dtype=torch.float32), non_blocking=False)
+        self.names = [m.name for m in motions]
 
     @classmethod
     def from_corpus(cls, corpus: str | Path, split: str = "train", device: str | torch.device = "cpu",

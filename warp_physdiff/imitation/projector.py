@@ -16,9 +16,10 @@ rotations on the simulated body's skeleton, SMPL order); each also carries ``met
 On CUDA each control step (observation, policy mean, env step, failure check and reset,
 recording) is one CUDA graph replay (``ProjectorConfig.cuda_graph``, off by default until checked on a GPU;
 :class:`~warp_physdiff.imitation.tracking.TrackingLoop`, ``docs/projection_graph.md``); the loop
-makes no host sync until the end of each batch. The last batch's loop (env, buffers, graphs)
-is kept and restarted on the next batch of the same motion lengths, so PhysDiff's repeated
-projections of one batch capture their graphs once.
+makes no host sync until the end of each batch. The last batch's loop (env, simulator model,
+buffers, graphs; graphed or eager) is kept and restarted on the next batch of the same motion
+lengths, so PhysDiff's repeated projections of one batch build their env and capture their
+graphs once.
 
 Without a policy (``policy=None``) the projector tracks with zero actions: PD targets on the
 reference, no residual wrench -- a baseline for tests and comparisons, not PhysDiff's projection.
@@ -34,11 +35,11 @@ import torch
 
 from ..body.spec import BodySpec, default_body
 from ..motion.motion import Motion
-from ..motion.ops import resample
+from ..motion.ops import resample, resample_batch
 from ..policy import ActorCritic
 from .env import ACT_DIM, ImitationEnvConfig
 from .export import SHIPPED_POLICY, load_policy
-from .tracking import SIM_FPS, TrackingLoop, track_clips
+from .tracking import SIM_FPS, TrackingLoop
 from .training import torch_device
 
 __all__ = ["ProjectorConfig", "ProjectionResult", "PhysicsProjector"]
@@ -138,33 +139,41 @@ class PhysicsProjector:
         return ProjectionResult(out, np.concatenate(success), failed, np.concatenate(errors))
 
     def _rollout(self, sim_in: list[Motion]):
-        """The tracking rollout of 30 fps motions. Graphed (CUDA): the last batch's loop (env,
-        buffers, captured graphs) is kept and restarted on a batch of the same lengths."""
+        """The tracking rollout of 30 fps motions. The last batch's loop (env, simulator model,
+        buffers, and when graphed the captured graphs) is kept and restarted on a batch of the
+        same lengths: a restart puts every env back on its clip's first frame and reseeds the
+        action noise, so it gives what a new loop would (``tests/test_projection_host.py``)."""
         cfg = self.config
         loop = self._loop
         if loop is not None and loop.lengths_match(sim_in):
             loop.restart(sim_in)
             return loop.run()
-        if not (cfg.cuda_graph and torch_device(self.device).type == "cuda"):
-            return track_clips(sim_in, self.policy, self.env_config, self.body, self.device,
-                               deterministic=cfg.deterministic, seed=cfg.seed, residual=cfg.residual)
         self._loop = None  # free the last batch's env before making the new one
+        graphed = cfg.cuda_graph and torch_device(self.device).type == "cuda"
         loop = TrackingLoop(sim_in, self.policy, self.env_config, self.body, self.device, cfg.deterministic,
-                            cfg.seed, cfg.residual, cuda_graph=True)
-        if loop.graphs is not None:
-            self._loop = loop
+                            cfg.seed, cfg.residual, cuda_graph=graphed)
+        self._loop = loop
         return loop.run()
 
     @torch.no_grad()
     def _project_batch(self, motions: list[Motion]) -> ProjectionResult:
-        sim_in = [m if abs(m.fps - SIM_FPS) < 1e-9 else resample(m, SIM_FPS) for m in motions]
+        # to 30 fps (the motions of one length and rate resampled together, as resample() does
+        # motion by motion)
+        sim_in = list(motions)
+        todo = [k for k, m in enumerate(motions) if abs(m.fps - SIM_FPS) >= 1e-9]
+        for k, m in zip(todo, resample_batch([motions[k] for k in todo], SIM_FPS)):
+            sim_in[k] = m
         # a 1-frame motion is simulated for one step (the library needs 2 frames)
         sim_in = [m if m.num_frames >= 2 else resample(m, SIM_FPS, 2) for m in sim_in]
         roll = self._rollout(sim_in)
+        sim_out = list(roll.simulated)
+        back = [k for k, (m_in, sim_m) in enumerate(zip(motions, sim_out))
+                if abs(m_in.fps - SIM_FPS) >= 1e-9 or m_in.num_frames != sim_m.num_frames]
+        for k, m in zip(back, resample_batch([sim_out[k] for k in back], [motions[k].fps for k in back],
+                                             [motions[k].num_frames for k in back])):
+            sim_out[k] = m
         motions_out, success, failed_frames, errors = [], [], [], []
-        for m_in, sim_m, frames, err in zip(motions, roll.simulated, roll.failed_frames, roll.joint_error):
-            if abs(m_in.fps - SIM_FPS) >= 1e-9 or m_in.num_frames != sim_m.num_frames:
-                sim_m = resample(sim_m, m_in.fps, m_in.num_frames)
+        for m_in, sim_m, frames, err in zip(motions, sim_out, roll.failed_frames, roll.joint_error):
             frames_in = sorted({min(int(round(f * m_in.fps / SIM_FPS)), m_in.num_frames - 1) for f in frames})
             sim_m.meta["physics_success"] = bool(len(frames) == 0)
             sim_m.meta["physics_failed_frames"] = frames_in

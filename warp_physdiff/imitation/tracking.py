@@ -4,7 +4,7 @@ onto the reference at the frame where they failed (as UHC does) and continuing."
 
 from __future__ import annotations
 
-from dataclasses import dataclass, fields
+from dataclasses import dataclass
 
 import numpy as np
 import torch
@@ -15,7 +15,7 @@ from ..motion.motion import Motion
 from ..policy import ActorCritic
 from .env import ACT_DIM, NUM_JOINT_ACTIONS, ImitationEnv, ImitationEnvConfig
 from .graph_step import EnvGraphs
-from .library import MotionLibrary, ReferenceFrames
+from .library import MotionLibrary
 from .training import torch_device
 
 __all__ = ["SIM_FPS", "TrackingLoop", "TrackingRollout", "track_clips"]
@@ -141,13 +141,7 @@ class TrackingLoop:
         if not self.lengths_match(motions):
             raise ValueError(f"motions: expected {len(self.motions)} motions of lengths "
                              f"{[m.num_frames for m in self.motions]}, got {[m.num_frames for m in motions]}")
-        lib = self.env.library
-        new = MotionLibrary(motions, device=lib.device, offsets=self.body.offsets)
-        if new.fps != lib.fps:
-            raise ValueError(f"motions: expected {lib.fps} fps, got {new.fps}")
-        for f in fields(ReferenceFrames):
-            getattr(lib.data, f.name).copy_(getattr(new.data, f.name))
-        lib.names = new.names
+        self.env.library.refill(list(motions))
         self.motions = list(motions)
         self._start()
 

@@ -277,6 +277,74 @@ def joints_to_features(joints, local_quat, config: FeatureConfig = FeatureConfig
     return feats, Canonical(floor=floor, origin=np.array([origin[2], origin[0]]), yaw=yaw0)
 
 
+def joints_to_features_batch(joints, local_quat, config: FeatureConfig = FeatureConfig()) -> np.ndarray:
+    """:func:`joints_to_features` of ``n`` clips of one length at once (each clip's own floor,
+    origin and first heading; the same arithmetic as clip by clip).
+
+    Args:
+        joints: (n, T, 22 or 24, 3) world joint positions [m], SMPL order, Z up; T >= 2.
+        local_quat: (n, T, 22 or 24, 4) w-x-y-z local rotations as in :class:`Motion`.
+        config: frame rate and thresholds.
+
+    Returns:
+        (n, T-1, 263) float64 features.
+    """
+    config.validate()
+    joints = np.asarray(joints, dtype=np.float64)
+    if joints.ndim != 4 or joints.shape[2] not in (NUM_JOINTS, skeleton.NUM_JOINTS) or joints.shape[3] != 3:
+        raise ValueError(f"joints: expected shape (n, T, 22 or 24, 3), got {joints.shape}")
+    n, T = joints.shape[:2]
+    if T < 2:
+        raise ValueError(f"joints: expected at least 2 frames, got {T}")
+    local_quat = np.asarray(local_quat, dtype=np.float64)
+    if local_quat.ndim != 4 or local_quat.shape[:2] != (n, T) or local_quat.shape[2] < NUM_JOINTS or local_quat.shape[3] != 4:
+        raise ValueError(f"local_quat: expected shape ({n}, {T}, 22 or 24, 4) to match joints, got {local_quat.shape}")
+    for k in range(n):
+        check_finite(f"joints[{k}]", joints[k])
+        check_finite(f"local_quat[{k}]", local_quat[k])
+
+    pos = skeleton.zup_to_yup(joints[:, :, :NUM_JOINTS]).astype(np.float64)  # (n, T, 22, 3) Y up
+    floor = pos[..., 1].min(axis=(1, 2))
+    pos[..., 1] -= floor[:, None, None]
+    origin = pos[:, 0, 0] * np.array([1.0, 0.0, 1.0])
+    pos = pos - origin[:, None, None]
+    fwd0 = _facing(pos[:, 0])
+    yaw0 = _yaw_to_face_z(fwd0 / np.linalg.norm(fwd0, axis=-1, keepdims=True).clip(1e-9))
+    q0 = _yrot_quat(yaw0)
+    pos = rot.quat_rotate(q0[:, None, None], pos)
+    global_pos = pos.copy()
+
+    fid = list(FOOT_CONTACT_JOINTS)
+    disp2 = ((global_pos[:, 1:, fid] - global_pos[:, :-1, fid]) ** 2).sum(-1)  # (n, T-1, 4)
+    contacts = (disp2 < config.contact_threshold).astype(np.float64)
+
+    forward = _facing(global_pos)
+    if config.facing_sigma > 0:
+        forward = gaussian_filter1d(forward, config.facing_sigma, axis=1, mode="nearest")
+    forward = forward / np.linalg.norm(forward, axis=-1, keepdims=True).clip(1e-9)
+    yaw = _yaw_to_face_z(forward)
+    yaw[:, 0] = 0.0
+    r_rot = _yrot_quat(yaw)  # (n, T, 4)
+
+    velocity = rot.quat_rotate(r_rot[:, 1:], global_pos[:, 1:, 0] - global_pos[:, :-1, 0])
+    r_velocity = rot.quat_canonical(rot.quat_mul(r_rot[:, 1:], rot.quat_conj(r_rot[:, :-1])))
+    r_velocity = np.arcsin(np.clip(r_velocity[..., 2:3], -1.0, 1.0))
+
+    ric = global_pos.copy()
+    ric[..., 0] -= ric[:, :, 0:1, 0]
+    ric[..., 2] -= ric[:, :, 0:1, 2]
+    ric = rot.quat_rotate(r_rot[:, :, None, :], ric)
+    root_y = ric[:, :, 0, 1:2]
+
+    local_vel = rot.quat_rotate(r_rot[:, :-1, None, :], global_pos[:, 1:] - global_pos[:, :-1])
+
+    R = rot.quat_to_matrix(rot.quat_normalize(local_quat[:, :, 1:NUM_JOINTS]))
+    R_yup = _P @ R @ _P.T
+    rot6d = rot.matrix_to_6d(R_yup).reshape(n, T, -1)
+    return np.concatenate([r_velocity, velocity[..., [0, 2]], root_y[:, :-1], ric[:, :-1, 1:].reshape(n, T - 1, -1),
+                           rot6d[:, :-1], local_vel.reshape(n, T - 1, -1), contacts], axis=-1)
+
+
 def motion_to_features(motion: Motion, config: FeatureConfig = FeatureConfig()) -> tuple[np.ndarray, Canonical]:
     """Features (T20 - 1, 263) of a :class:`Motion`, resampled to ``config.fps`` first."""
     m = resample(motion, config.fps)

@@ -6,6 +6,8 @@ Y left, metres (see :mod:`warp_physdiff.body.skeleton`).
 
 from __future__ import annotations
 
+from collections.abc import Sequence
+
 import numpy as np
 
 from ..body import skeleton
@@ -15,6 +17,7 @@ from .motion import Motion
 __all__ = [
     "resample_times",
     "resample",
+    "resample_batch",
     "mirror",
     "loop_to_duration",
     "normalize_heading",
@@ -47,6 +50,12 @@ def resample_times(times, root_pos, joint_quat, new_times):
     if times.shape[0] > 1 and np.any(np.diff(times) <= 0):
         bad = int(np.argmax(np.diff(times) <= 0)) + 1
         raise ValueError(f"times: expected strictly increasing sample times, frame {bad} is not")
+    return _resample_time_first(times, root_pos, joint_quat, new_times)
+
+
+def _resample_time_first(times, root_pos, joint_quat, new_times):
+    """:func:`resample_times` (checked inputs) of tracks with any batch axes after time:
+    ``root_pos`` (T, ..., 3), ``joint_quat`` (T, ..., J, 4); the same arithmetic for each."""
     T = times.shape[0]
     if T == 1:
         n = new_times.shape[0]
@@ -60,8 +69,10 @@ def resample_times(times, root_pos, joint_quat, new_times):
     exact0 = np.abs(t - times[i]) <= _EPS
     exact1 = np.abs(t - times[i + 1]) <= _EPS
     frac = np.where(exact0, 0.0, np.where(exact1, 1.0, frac))
-    pos = root_pos[i] * (1.0 - frac)[:, None] + root_pos[i + 1] * frac[:, None]
-    quat = rot.quat_slerp(q[i], q[i + 1], np.broadcast_to(frac[:, None], q[i].shape[:-1]))
+    fp = frac.reshape((-1,) + (1,) * (root_pos.ndim - 1))
+    fq = frac.reshape((-1,) + (1,) * (q.ndim - 2))
+    pos = root_pos[i] * (1.0 - fp) + root_pos[i + 1] * fp
+    quat = rot.quat_slerp(q[i], q[i + 1], np.broadcast_to(fq, q[i].shape[:-1]))
     # samples that fall on a source instant are copied, not recomputed
     pos[exact0] = root_pos[i[exact0]]
     quat[exact0] = joint_quat[i[exact0]]
@@ -88,6 +99,39 @@ def resample(motion: Motion, fps: float, num_frames: int | None = None) -> Motio
     idx = np.arange(motion.num_frames, dtype=np.float64)
     pos, quat = resample_times(idx, motion.root_pos, motion.joint_quat, src_idx)
     return Motion(float(fps), pos, quat, motion.offsets, motion.name, dict(motion.meta))
+
+
+def resample_batch(motions: Sequence[Motion], fps: float | Sequence[float],
+                   num_frames: int | None | Sequence[int | None] = None) -> list[Motion]:
+    """:func:`resample` of every motion (``fps`` and ``num_frames`` one for all or one per
+    motion), the motions of one length, rate and output length computed together: the values
+    are those of :func:`resample` motion by motion."""
+    motions = list(motions)
+    n = len(motions)
+    fps_l = list(fps) if isinstance(fps, Sequence) else [fps] * n
+    nf_l = list(num_frames) if isinstance(num_frames, Sequence) else [num_frames] * n
+    if len(fps_l) != n or len(nf_l) != n:
+        raise ValueError(f"fps, num_frames: expected one value or {n} (one per motion), got {len(fps_l)} and {len(nf_l)}")
+    groups: dict[tuple, list[int]] = {}
+    for k, (m, f, nf) in enumerate(zip(motions, fps_l, nf_l)):
+        if not isinstance(m, Motion):
+            raise ValueError(f"motions[{k}]: expected a Motion, got {type(m).__name__}")
+        if not (np.isfinite(f) and f > 0):
+            raise ValueError(f"fps[{k}]: expected a positive number, got {f!r}")
+        out_n = int(np.floor(m.duration * f + 1e-6)) + 1 if nf is None else int(nf)
+        if out_n < 1:
+            raise ValueError(f"num_frames[{k}]: expected at least 1, got {out_n}")
+        groups.setdefault((float(m.fps), m.num_frames, float(f), out_n), []).append(k)
+    out: list[Motion | None] = [None] * n
+    for (src_fps, T, f, out_n), idx in groups.items():
+        src_idx = np.arange(out_n, dtype=np.float64) * (src_fps / f)
+        pos, quat = _resample_time_first(np.arange(T, dtype=np.float64),
+                                         np.stack([motions[k].root_pos for k in idx], 1),
+                                         np.stack([motions[k].joint_quat for k in idx], 1), src_idx)
+        for j, k in enumerate(idx):
+            m = motions[k]
+            out[k] = Motion(f, pos[:, j], quat[:, j], m.offsets, m.name, dict(m.meta))
+    return out
 
 
 def _mirror_quat(q):

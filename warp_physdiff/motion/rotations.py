@@ -225,11 +225,21 @@ def quat_continuous(q, axis: int = 0):
 
     ``q``: numpy array (T, ..., 4); returns a new array.
     """
-    q = np.array(q, copy=True)
-    q = np.moveaxis(q, axis, 0)
-    for t in range(1, q.shape[0]):
-        flip = (q[t] * q[t - 1]).sum(-1, keepdims=True) < 0
-        q[t] = np.where(flip, -q[t], q[t])
+    q = np.moveaxis(np.array(q, copy=True), axis, 0)
+    if q.shape[0] < 2:
+        return np.moveaxis(q, 0, axis)
+    # The frame-by-frame rule (flip q[t] when its dot with the already flipped q[t-1] is < 0) in
+    # one pass: negation is exact, so the flipped dot is the original one times q[t-1]'s sign;
+    # q[t]'s sign is thus the product of the signs of the original dots since the last frame
+    # whose dot was 0 or NaN (where the rule keeps q[t] as it is, whatever came before).
+    d = (q[1:] * q[:-1]).sum(-1, keepdims=True)
+    T = q.shape[0]
+    neg = np.concatenate([np.zeros_like(d[:1], dtype=np.int64), np.cumsum(d < 0, axis=0, dtype=np.int64)], 0)
+    t = np.arange(T).reshape((T,) + (1,) * (q.ndim - 1))
+    reset = np.concatenate([np.ones_like(d[:1], dtype=bool), ~((d < 0) | (d > 0))], 0)
+    last = np.maximum.accumulate(np.where(reset, t, 0), axis=0)
+    flips = neg - np.take_along_axis(neg, last, axis=0)
+    q = np.where(flips % 2 == 1, -q, q)
     return np.moveaxis(q, 0, axis)
 
 
