@@ -184,3 +184,32 @@ def test_projector_keeps_its_eager_loop_and_restarts_it_like_a_new_one():
     assert again.failed_frames == fresh.failed_frames and np.array_equal(again.joint_error, fresh.joint_error)
     proj.project_with_info(other[:2])  # other lengths: a new loop
     assert proj._loop is not loop
+
+
+def test_project_x0_equals_the_sample_by_sample_hook():
+    # mixed lengths in one x0 (B, T, 263): each sample's valid rows replaced, the padding kept
+    from conftest import REPO
+    import importlib.util
+    import sys
+
+    from warp_physdiff.physdiff import PhysDiffConfig, PhysDiffSampler
+
+    spec = importlib.util.spec_from_file_location("physdiff_demo_host", REPO / "examples" / "demo.py")
+    demo = importlib.util.module_from_spec(spec)
+    sys.modules["physdiff_demo_host"] = demo
+    spec.loader.exec_module(demo)
+    s = PhysDiffSampler(demo.untrained_generator(), PhysicsProjector(None), PhysDiffConfig(progress=False))
+    frames = [12, 8, 12]
+    x0 = torch.zeros(3, 14, 263)
+    for b, f in enumerate(_features(frames)):
+        x0[b, :frames[b]] = torch.as_tensor(f, dtype=torch.float32)
+    x0[:, 12:] = 7.0  # padding rows
+    out, motions, new, ok, failed = s.project_x0(x0, frames)
+    ref_m, ref_new, ref_ok, ref_failed = s.project_features([x0[b, :frames[b]] for b in range(3)])
+    ref = x0.clone()
+    for b in range(3):
+        ref[b, :frames[b]] = torch.as_tensor(ref_new[b], dtype=x0.dtype)
+    assert torch.equal(out, ref) and out.dtype == x0.dtype
+    assert all(np.array_equal(a, b) for a, b in zip(new, ref_new))
+    assert np.array_equal(ok, ref_ok) and failed == ref_failed
+    assert [m.num_frames for m in motions] == frames

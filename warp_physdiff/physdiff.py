@@ -503,12 +503,16 @@ class PhysDiffSampler:
             valid rows replaced by its projection's features (the padding rows kept), then as
             :meth:`project_features`.
         """
-        n = len(frames)
-        feats = [x0[b, :frames[b]] for b in range(n)]
+        n, T = len(frames), x0.shape[1]
+        host = x0.detach().cpu().double().numpy()  # one device-to-host copy for the batch
+        feats = [host[b, :frames[b]] for b in range(n)]
         motions, new, ok, failed = self.project_features(feats)
-        out = x0.clone()
+        # the new rows in one host-to-device copy; the padding rows stay x0's
+        buf = np.zeros((n, T, x0.shape[2]), dtype=new[0].dtype if n else np.float32)
         for b in range(n):
-            out[b, :frames[b]] = torch.as_tensor(new[b], dtype=x0.dtype, device=x0.device)
+            buf[b, :frames[b]] = new[b]
+        valid = torch.arange(T, device=x0.device)[None, :] < torch.as_tensor(list(frames), device=x0.device)[:, None]
+        out = torch.where(valid[..., None], torch.as_tensor(buf).to(device=x0.device, dtype=x0.dtype), x0)
         return out, motions, new, ok, failed
 
     def _project_motions(self, kin: list[Motion], rows: list[int]):
