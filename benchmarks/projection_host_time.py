@@ -265,7 +265,12 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--cuda-graph", action="store_true", help="ProjectorConfig.cuda_graph (CUDA only)")
     ap.add_argument("--profile", type=int, default=0, help="print cProfile's top N functions (own time) per case")
     ap.add_argument("--seed", type=int, default=0)
+    ap.add_argument("--threads", type=int, default=0, help="torch CPU threads (0: torch's default)")
     args = ap.parse_args(argv)
+    if args.threads < 0:
+        raise ValueError(f"--threads: expected >= 0, got {args.threads}")
+    if args.threads:
+        torch.set_num_threads(args.threads)
     if args.device not in ("cpu", "cuda") and not args.device.startswith("cuda:"):
         raise ValueError(f"--device: expected 'cpu' or 'cuda', got {args.device!r}")
     if args.device != "cpu" and not torch.cuda.is_available():
@@ -287,6 +292,7 @@ def main(argv: list[str] | None = None) -> int:
             if "_profile" in r:
                 print(r.pop("_profile"))
     print(f"\ndevice {args.device}{' (CUDA graph)' if args.cuda_graph else ''}, policy {args.policy}, "
+          f"torch threads {torch.get_num_threads()}, "
           f"x0 {'corpus test split' if args.corpus else 'synthetic strides'}, mean of {args.repeats} call(s)\n")
     print(table(rows))
     return 0

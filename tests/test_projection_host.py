@@ -213,3 +213,17 @@ def test_project_x0_equals_the_sample_by_sample_hook():
     assert all(np.array_equal(a, b) for a, b in zip(new, ref_new))
     assert np.array_equal(ok, ref_ok) and failed == ref_failed
     assert [m.num_frames for m in motions] == frames
+
+
+def test_the_batched_paths_in_small_chunks_give_the_same(monkeypatch):
+    # large batches are cut into chunks of about N frames; chunks of 1-2 clips give the same
+    from warp_physdiff import physdiff
+    from warp_physdiff.motion import ops
+
+    for mod, name in ((physdiff, "_CHUNK_FRAMES"), (physdiff, "_CHUNK_FRAMES_IK"), (ops, "_CHUNK_FRAMES"),
+                      (library_mod, "_CHUNK_FRAMES")):
+        monkeypatch.setattr(mod, name, 30)
+    test_resample_batch_equals_resample_motion_by_motion()
+    test_library_of_mixed_lengths_equals_the_clip_by_clip_build_and_refills_in_place()
+    test_features_to_ik_motions_batched_equals_sample_by_sample(True, 1)
+    test_motions_to_features_batched_equals_motion_by_motion()

@@ -215,13 +215,30 @@ def features_to_ik_motions(features: Sequence[np.ndarray], fps: float, offsets: 
     for i, f in enumerate(feats):
         groups.setdefault(len(f), []).append(i)
     res: dict[int, Motion] = {}
-    for idx in groups.values():
-        # the samples of one length together: the same arithmetic as sample by sample
+    for idx in _chunks(groups, lambda L: L + extend, _CHUNK_FRAMES_IK):
+        # samples of one length together: the same arithmetic as sample by sample
         j, r = _features_to_joints_batch(np.stack([feats[i] for i in idx]), sole_offset, extend, keep_rotations)
         root, q = ik_from_joints(j, offsets, ik, prior_quat=r)
         for k, i in enumerate(idx):
             res[i] = Motion(fps, root[k], q[k], offsets)
     return [res[i] for i in range(len(feats))]
+
+
+_CHUNK_FRAMES = 1024
+"""frames (samples x length) converted together: numpy arrays that stay in the CPU's caches (one
+array of a whole large batch costs more in memory traffic than the Python loop it saves)"""
+_CHUNK_FRAMES_IK = 2048
+"""frames converted together from features to IK motions (the IK's torch work prefers larger)"""
+
+
+def _chunks(groups: dict[int, list[int]], frames_of, chunk_frames: int) -> list[list[int]]:
+    """The index lists of ``groups`` (length -> sample indices) cut into pieces of about
+    ``chunk_frames`` frames (``frames_of(length)`` frames per sample)."""
+    out = []
+    for key, idx in groups.items():
+        n = max(1, chunk_frames // max(1, frames_of(key)))
+        out += [idx[a:a + n] for a in range(0, len(idx), n)]
+    return out
 
 
 def _features_to_joints_batch(f: np.ndarray, sole_offset: float, extend: int, keep_rotations: bool):
@@ -308,7 +325,7 @@ def motions_to_features(motions: Sequence[Motion], num_rows: Sequence[int]) -> l
             raise ValueError(f"motion: expected at least 2 frames at {cfg.fps} fps, got {m.num_frames}")
         groups.setdefault(m.num_frames, []).append(i)
     raw: list[np.ndarray | None] = [None] * len(motions)
-    for idx in groups.values():
+    for idx in _chunks(groups, lambda T: T, _CHUNK_FRAMES):
         # the motions of one length together: the same arithmetic as humanml3d.motion_to_features
         quat = np.stack([at_rate[i].joint_quat for i in idx])
         joints, _ = forward_kinematics(np.stack([at_rate[i].root_pos for i in idx]), quat,

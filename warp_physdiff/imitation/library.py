@@ -41,6 +41,8 @@ __all__ = ["ReferenceFrames", "MotionLibrary", "hash_uniform", "load_corpus_moti
            "load_motion_pack"]
 
 _M32 = 0xFFFFFFFF
+_CHUNK_FRAMES = 1024
+"""frames (clips x length) computed together when a library is built"""
 
 
 def _mul32(x: torch.Tensor, c: int) -> torch.Tensor:
@@ -162,7 +164,11 @@ def _reference_arrays(motions: list[Motion], lengths: np.ndarray, fps: float, of
     groups: dict[int, list[int]] = {}
     for i, n in enumerate(lengths):
         groups.setdefault(int(n), []).append(i)
-    for T, idx in groups.items():
+    # in chunks of about _CHUNK_FRAMES frames: arrays that stay in the CPU's caches (one array of
+    # every clip of a large batch costs more in memory traffic than the Python loop it saves)
+    chunks = [(T, idx[a:a + max(1, _CHUNK_FRAMES // T)]) for T, idx in groups.items()
+              for a in range(0, len(idx), max(1, _CHUNK_FRAMES // T))]
+    for T, idx in chunks:
         root = np.stack([motions[i].root_pos for i in idx], 1)  # (T, n, 3)
         local = rot.quat_continuous(np.stack([motions[i].joint_quat for i in idx], 1), axis=0)
         pos, glob = forward_kinematics(root, local, offsets)

@@ -25,6 +25,8 @@ __all__ = [
 ]
 
 _EPS = 1e-9
+_CHUNK_FRAMES = 1024
+"""source frames (motions x length) that :func:`resample_batch` resamples together"""
 
 
 def resample_times(times, root_pos, joint_quat, new_times):
@@ -123,7 +125,10 @@ def resample_batch(motions: Sequence[Motion], fps: float | Sequence[float],
             raise ValueError(f"num_frames[{k}]: expected at least 1, got {out_n}")
         groups.setdefault((float(m.fps), m.num_frames, float(f), out_n), []).append(k)
     out: list[Motion | None] = [None] * n
-    for (src_fps, T, f, out_n), idx in groups.items():
+    # in chunks of about _CHUNK_FRAMES frames: arrays that stay in the CPU's caches
+    chunks = [(key, idx[a:a + max(1, _CHUNK_FRAMES // key[1])]) for key, idx in groups.items()
+              for a in range(0, len(idx), max(1, _CHUNK_FRAMES // key[1]))]
+    for (src_fps, T, f, out_n), idx in chunks:
         src_idx = np.arange(out_n, dtype=np.float64) * (src_fps / f)
         pos, quat = _resample_time_first(np.arange(T, dtype=np.float64),
                                          np.stack([motions[k].root_pos for k in idx], 1),
