@@ -6,6 +6,7 @@ Usage (the package importable)::
     python benchmarks/projection_host_time.py --quick             # CPU: batch 1 and 16, 4 s only
     python benchmarks/projection_host_time.py --batch 256 --seconds 4 --profile 25   # + cProfile, top 25
     python benchmarks/projection_host_time.py --device cuda --cuda-graph             # GPU, graphed control step
+    python benchmarks/projection_host_time.py --batch 256 --seconds 4 --threads 1    # torch on one CPU thread
 
 Each timed call is :meth:`~warp_physdiff.physdiff.PhysDiffSampler.project_x0`, the exact work
 the sampler's x0 hook does at a scheduled denoising step: raw x0 features (B, T, 263) at 20 fps
