@@ -64,6 +64,7 @@ __all__ = [
     "FeatureConfig",
     "Canonical",
     "joints_to_features",
+    "joints_to_features_batch",
     "motion_to_features",
     "recover_root_rot_pos",
     "recover_from_ric",
