@@ -28,7 +28,7 @@ done
 run gpu_check "${T_CHECK:-180}" $py benchmarks/gpu_check.py --quick ${ref:+--reference "$ref"}
 run pytest_cuda "${T_TESTS:-300}" $py -m pytest -q -rs -p no:cacheprovider -m cuda tests/test_sim_cuda.py \
   tests/test_sim_grad_cuda.py tests/test_imitation_env.py tests/test_imitation_eval.py tests/test_imitation_graph_step.py \
-  tests/test_projection_graph.py tests/test_diffusion_speed.py tests/test_imitation_obs_kernel.py
+  tests/test_projection_graph.py tests/test_diffusion_speed.py tests/test_imitation_obs_kernel.py tests/test_projection_host.py
 run env_graph_check "${T_GRAPH:-120}" $py benchmarks/env_graph_check.py
 run projection_graph_check "${T_PROJ:-180}" $py benchmarks/projection_graph_check.py
 run projection_graph_check_obs_kernel "${T_PROJ:-180}" $py benchmarks/projection_graph_check.py --observation-kernel

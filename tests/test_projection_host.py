@@ -227,3 +227,39 @@ def test_the_batched_paths_in_small_chunks_give_the_same(monkeypatch):
     test_library_of_mixed_lengths_equals_the_clip_by_clip_build_and_refills_in_place()
     test_features_to_ik_motions_batched_equals_sample_by_sample(True, 1)
     test_motions_to_features_batched_equals_motion_by_motion()
+
+
+def _torch_library_matches(ms, offsets, device):
+    lengths = np.array([m.num_frames for m in ms])
+    ref = library_mod._reference_arrays(ms, lengths, 30.0, offsets)
+    got = library_mod._reference_tensors(ms, lengths, 30.0, offsets, torch.device(device))
+    for k, v in ref.items():
+        g = got[k].cpu().numpy()
+        assert g.dtype == np.float32 and g.shape == v.shape, k
+        # float32 results of the same float64 arithmetic (the device's transcendental functions
+        # may differ in the last float64 bits)
+        np.testing.assert_allclose(g, v.astype(np.float32), rtol=1e-6, atol=1e-6, err_msg=k)
+
+
+def test_the_device_library_build_matches_the_numpy_one_on_cpu():
+    # the CUDA library build (torch on the device) run by torch on the CPU
+    ms = [_stride(k % 4, n, fps=30.0) for k, n in enumerate([14, 9, 14, 2, 9, 1 + 13])]
+    _torch_library_matches(ms, default_body().offsets, "cpu")
+    q = np.random.default_rng(2).standard_normal((30, 5, 4))
+    q[7, 1], q[8, 1], q[9, 1], q[12, 2] = [1, 0, 0, 0.0], [0, 1, 0, 0.0], [-1, 0, 0, 0.0], [np.nan] * 4
+    assert np.array_equal(library_mod._quat_continuous_torch(torch.as_tensor(q)).numpy(), _quat_continuous_loop(q),
+                          equal_nan=True)
+
+
+@pytest.mark.cuda
+@pytest.mark.skipif(not torch.cuda.is_available(), reason="needs a CUDA device")
+def test_the_cuda_library_build_matches_the_numpy_one():
+    offsets = default_body().offsets
+    ms = [_stride(k % 4, n, fps=30.0) for k, n in enumerate([14, 9, 14, 2, 9, 14])]
+    _torch_library_matches(ms, offsets, "cuda")
+    lib = MotionLibrary(ms, device="cuda", offsets=offsets)
+    other = [_stride((k + 1) % 4, m.num_frames, fps=30.0) for k, m in enumerate(ms)]
+    lib.refill(other)
+    fresh = MotionLibrary(other, device="cuda", offsets=offsets)
+    for k in library_mod._reference_arrays(ms, np.array([m.num_frames for m in ms]), 30.0, offsets):
+        assert torch.equal(getattr(lib.data, k), getattr(fresh.data, k)), k

@@ -184,6 +184,83 @@ def _reference_arrays(motions: list[Motion], lengths: np.ndarray, fps: float, of
     return cols
 
 
+def _quat_continuous_torch(q: torch.Tensor) -> torch.Tensor:
+    """:func:`~warp_physdiff.motion.rotations.quat_continuous` along dim 0 of a torch tensor
+    (T, ..., 4), with the same rule (a dot of 0 or NaN keeps the frame's sign)."""
+    if q.shape[0] < 2:
+        return q.clone()
+    d = (q[1:] * q[:-1]).sum(-1, keepdim=True)
+    zero = torch.zeros_like(d[:1], dtype=torch.int64)
+    neg = torch.cat([zero, torch.cumsum((d < 0).to(torch.int64), 0)], 0)
+    reset = torch.cat([torch.ones_like(d[:1], dtype=torch.bool), ~((d < 0) | (d > 0))], 0)
+    t = torch.arange(q.shape[0], device=q.device).reshape((-1,) + (1,) * (q.ndim - 1)).expand_as(neg)
+    last = torch.cummax(torch.where(reset, t, torch.zeros_like(t)), 0).values
+    flips = neg - torch.gather(neg, 0, last)
+    return torch.where(flips % 2 == 1, -q, q)
+
+
+def _central_torch(x: torch.Tensor, fps: float) -> torch.Tensor:
+    """:func:`_central` of a torch tensor (time first)."""
+    if x.shape[0] == 1:
+        return torch.zeros_like(x)
+    v = torch.empty_like(x)
+    v[1:-1] = (x[2:] - x[:-2]) * (0.5 * fps)
+    v[0] = (x[1] - x[0]) * fps
+    v[-1] = (x[-1] - x[-2]) * fps
+    return v
+
+
+def _rot_rate_torch(q: torch.Tensor, fps: float, world: bool) -> torch.Tensor:
+    """:func:`_rot_rate` of a torch tensor (time first)."""
+    T = q.shape[0]
+    if T == 1:
+        return torch.zeros(q.shape[:-1] + (3,), dtype=q.dtype, device=q.device)
+    prev = torch.cat([q[:1], q[:-2], q[-2:-1]], 0)
+    nxt = torch.cat([q[1:2], q[2:], q[-1:]], 0)
+    span = torch.full((T,) + (1,) * (q.ndim - 1), 2.0 / fps, dtype=q.dtype, device=q.device)
+    span[0] = span[-1] = 1.0 / fps
+    w = rot.quat_to_rotvec(rot.quat_mul(nxt, rot.quat_conj(prev))) / span
+    return w if world else rot.quat_rotate_inv(q, w)
+
+
+def _reference_tensors(motions: list[Motion], lengths: np.ndarray, fps: float, offsets: np.ndarray,
+                       device: torch.device) -> dict[str, torch.Tensor]:
+    """:func:`_reference_arrays` computed by torch on ``device`` (float64, then float32 tensors
+    there): one host-to-device copy per clip length. The arithmetic is the same; the
+    transcendental functions of another device may differ in the last bits (float64), which
+    the float32 results almost never show (``tests/test_projection_host.py``)."""
+    order = torch.as_tensor(skeleton.DFS_TO_SMPL, device=device)
+    J = skeleton.NUM_JOINTS
+    F = int(lengths.sum())
+    f64 = torch.float64
+    shapes = {"root_pos": (3,), "root_quat": (4,), "local_quat": (J, 4), "body_pos": (J, 3), "body_quat": (J, 4),
+              "body_lin_vel": (J, 3), "body_ang_vel": (J, 3), "root_ang_vel_local": (3,), "joint_ang_vel": (J - 1, 3)}
+    cols = {k: torch.empty((F,) + v, dtype=torch.float32, device=device) for k, v in shapes.items()}
+    starts = np.concatenate([[0], np.cumsum(lengths)[:-1]])
+    off = torch.as_tensor(np.array(offsets, dtype=np.float64), device=device)
+    groups: dict[int, list[int]] = {}
+    for i, n in enumerate(lengths):
+        groups.setdefault(int(n), []).append(i)
+    for T, idx in groups.items():
+        host = np.concatenate([np.stack([motions[i].root_pos for i in idx], 1),
+                               np.stack([motions[i].joint_quat for i in idx], 1).reshape(T, len(idx), J * 4)], -1)
+        x = torch.as_tensor(host, dtype=f64).to(device)
+        root = x[..., :3]
+        local = _quat_continuous_torch(x[..., 3:].reshape(T, len(idx), J, 4))
+        pos, glob = forward_kinematics(root, local, off)
+        glob = _quat_continuous_torch(glob)
+        local, pos, glob = local[:, :, order], pos[:, :, order], glob[:, :, order]
+        vals = {"root_pos": root, "root_quat": local[:, :, 0], "local_quat": local, "body_pos": pos,
+                "body_quat": glob, "body_lin_vel": _central_torch(pos, fps),
+                "body_ang_vel": _rot_rate_torch(glob, fps, world=True),
+                "root_ang_vel_local": _rot_rate_torch(local[:, :, 0], fps, world=False),
+                "joint_ang_vel": _rot_rate_torch(local[:, :, 1:], fps, world=False)}
+        rows = torch.as_tensor((starts[idx][None, :] + np.arange(T)[:, None]).reshape(-1), device=device)
+        for k, v in vals.items():
+            cols[k][rows] = v.reshape((T * len(idx),) + shapes[k]).to(torch.float32)
+    return cols
+
+
 def load_corpus_motions(corpus: str | Path, split: str = "train", max_clips: int | None = None,
                         exclude_mirrored: bool = False) -> list[Motion]:
     """The motions of one split of a corpus folder (``index.json`` + ``motions/<id>.npz``), or of
@@ -291,10 +368,13 @@ class MotionLibrary:
         self.names = [m.name for m in motions]
         lengths = np.array([m.num_frames for m in motions], dtype=np.int64)
         self._offsets = np.array(offsets, dtype=np.float64)
-        self.data = ReferenceFrames(**{
-            k: torch.as_tensor(v, dtype=torch.float32, device=self.device)
-            for k, v in _reference_arrays(motions, lengths, fps, offsets).items()
-        })
+        if self.device.type == "cuda":  # computed on the device
+            self.data = ReferenceFrames(**_reference_tensors(motions, lengths, fps, offsets, self.device))
+        else:
+            self.data = ReferenceFrames(**{
+                k: torch.as_tensor(v, dtype=torch.float32, device=self.device)
+                for k, v in _reference_arrays(motions, lengths, fps, offsets).items()
+            })
         self.device = self.data.root_pos.device  # with its index ("cuda" -> "cuda:0")
         self.clip_length = torch.as_tensor(lengths, device=self.device)
         self.clip_offset = torch.as_tensor(np.concatenate([[0], np.cumsum(lengths)[:-1]]), device=self.device)
@@ -316,9 +396,14 @@ class MotionLibrary:
                 raise ValueError(f"motions[{i}]: expected a Motion, got {type(m).__name__}")
             if m.fps != self.fps:
                 raise ValueError(f"motions[{i}]: expected {self.fps} fps, got {m.fps}")
-        arrays = _reference_arrays(motions, np.array(lengths, dtype=np.int64), self.fps, self._offsets)
+        L = np.array(lengths, dtype=np.int64)
+        if self.device.type == "cuda":
+            arrays = _reference_tensors(motions, L, self.fps, self._offsets, self.device)
+        else:
+            arrays = {k: torch.as_tensor(v, dtype=torch.float32)
+                      for k, v in _reference_arrays(motions, L, self.fps, self._offsets).items()}
         for k, v in arrays.items():
-            getattr(self.data, k).copy_(torch.as_tensor(v, dtype=torch.float32), non_blocking=False)
+            getattr(self.data, k).copy_(v)
         self.names = [m.name for m in motions]
 
     @classmethod
