@@ -32,7 +32,7 @@ run pytest_cuda "${T_TESTS:-300}" $py -m pytest -q -rs -p no:cacheprovider -m cu
 run env_graph_check "${T_GRAPH:-120}" $py benchmarks/env_graph_check.py
 run projection_graph_check "${T_PROJ:-180}" $py benchmarks/projection_graph_check.py
 run projection_graph_check_obs_kernel "${T_PROJ:-180}" $py benchmarks/projection_graph_check.py --observation-kernel
-run projection_host_time "${T_HOST:-300}" $py benchmarks/projection_host_time.py --device cuda --cuda-graph
+run projection_host_time "${T_HOST:-300}" $py benchmarks/projection_host_time.py --device cuda
 run observation_time "${T_OBS:-120}" $py benchmarks/observation_time.py --device cuda:0 --batch 1 1024 8192 --frames 1 2
 run sim_throughput "${T_SIM:-300}" $py benchmarks/sim_throughput.py --cuda-only --quick --engines ours mujoco_warp
 run physdiff_speed "${T_SPEED:-300}" $py benchmarks/physdiff_speed.py --device cuda --batches 1,16,256 --steps 50,1000

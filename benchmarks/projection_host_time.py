@@ -5,7 +5,7 @@ Usage (the package importable)::
     python benchmarks/projection_host_time.py                     # CPU: batch 1, 16, 256; 4 s and 9.8 s
     python benchmarks/projection_host_time.py --quick             # CPU: batch 1 and 16, 4 s only
     python benchmarks/projection_host_time.py --batch 256 --seconds 4 --profile 25   # + cProfile, top 25
-    python benchmarks/projection_host_time.py --device cuda --cuda-graph             # GPU, graphed control step
+    python benchmarks/projection_host_time.py --device cuda                          # GPU, graphed control step (the default)
     python benchmarks/projection_host_time.py --batch 256 --seconds 4 --threads 1    # torch on one CPU thread
 
 Each timed call is :meth:`~warp_physdiff.physdiff.PhysDiffSampler.project_x0`, the exact work
@@ -16,15 +16,16 @@ library, env, first reset, the control loop, recording) -> 30 to 20 fps -> featu
 back into x0. The time of each stage is measured by wrapping the functions that do it (each
 wrapper's time is its own, without the wrapped stages inside it); what no stage claims is
 "other". ``--device cuda`` synchronises the device at each stage's start and end (not inside a
-CUDA graph capture); with ``--cuda-graph`` the policy runs inside the graph replay, so its time
-is part of "control: simulation + env".
+CUDA graph capture); on CUDA the control step is one graph replay (``ProjectorConfig.cuda_graph``,
+the default; ``--eager-projection`` turns it off), so the policy's time is part of "control:
+simulation + env" there.
 
 x0: HumanML3D features of synthetic walking strides (eight distinct strides, each sample with
 its own seeded noise of 0.005 on every feature), or with ``--corpus DIR`` the test split's
 features of a corpus folder (``DIR/features/<id>.npy``, clips at least as long as asked, cut).
 The policy is the shipped one (``--policy random``: the shipped architecture with seeded random
 weights; it fails more often, which exercises the resets). The first call per case is a warm-up
-(Warp module loading, torch lazy init; with ``--cuda-graph`` the captures) and is not timed;
+(Warp module loading, torch lazy init; on CUDA the graph captures) and is not timed;
 then ``--repeats`` calls are timed and their mean printed, as a markdown table in seconds.
 """
 
@@ -263,7 +264,7 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--repeats", type=int, default=1, help="timed calls per case")
     ap.add_argument("--policy", choices=("shipped", "random"), default="shipped")
     ap.add_argument("--corpus", type=Path, default=None, help="corpus folder: x0 from its test-split features")
-    ap.add_argument("--cuda-graph", action="store_true", help="ProjectorConfig.cuda_graph (CUDA only)")
+    ap.add_argument("--eager-projection", action="store_true", help="ProjectorConfig.cuda_graph=False (the graph is CUDA only)")
     ap.add_argument("--profile", type=int, default=0, help="print cProfile's top N functions (own time) per case")
     ap.add_argument("--seed", type=int, default=0)
     ap.add_argument("--threads", type=int, default=0, help="torch CPU threads (0: torch's default)")
@@ -281,7 +282,8 @@ def main(argv: list[str] | None = None) -> int:
     seconds = args.seconds or ([4.0] if args.quick else [4.0, 9.8])
     if any(b < 1 for b in batches) or any(s <= 0.1 for s in seconds) or args.repeats < 1:
         raise ValueError("--batch, --seconds, --repeats: expected positive values (seconds > 0.1)")
-    sampler = make_sampler(args.device, args.policy, args.cuda_graph)
+    cuda_graph = not args.eager_projection and args.device.startswith("cuda")
+    sampler = make_sampler(args.device, args.policy, cuda_graph)
     rows = []
     for sec in seconds:
         n = int(round(sec * 20.0))
@@ -292,7 +294,7 @@ def main(argv: list[str] | None = None) -> int:
             print(f"batch {b}, {sec:g} s ({n} rows at 20 fps): {r['total']:.3f} s", file=sys.stderr, flush=True)
             if "_profile" in r:
                 print(r.pop("_profile"))
-    print(f"\ndevice {args.device}{' (CUDA graph)' if args.cuda_graph else ''}, policy {args.policy}, "
+    print(f"\ndevice {args.device}{' (CUDA graph)' if cuda_graph else ''}, policy {args.policy}, "
           f"torch threads {torch.get_num_threads()}, "
           f"x0 {'corpus test split' if args.corpus else 'synthetic strides'}, mean of {args.repeats} call(s)\n")
     print(table(rows))
