@@ -23,7 +23,7 @@ for _module, _names in {
     "body.smpl_file": ["body_from_smpl", "load_smpl_model"],
     "sim": ["SimConfig", "Model", "State", "Control", "Simulator", "rollout", "RolloutResult"],
     "motion.motion": ["Motion", "save_motions", "load_motions", "forward_kinematics"],
-    "motion.ops": ["resample", "mirror", "loop_to_duration", "normalize_heading"],
+    "motion.ops": ["resample", "resample_batch", "mirror", "loop_to_duration", "normalize_heading"],
     "motion.bvh": ["read_bvh", "write_bvh", "motion_to_bvh"],
     "motion.deepmimic": ["read_character", "read_clip"],
     "motion.retarget": ["RetargetConfig", "retarget", "retarget_bvh_file", "retarget_deepmimic_file"],
