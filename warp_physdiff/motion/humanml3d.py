@@ -213,69 +213,8 @@ def joints_to_features(joints, local_quat, config: FeatureConfig = FeatureConfig
         raise ValueError(f"local_quat: expected shape ({T}, 22 or 24, 4) to match joints, got {local_quat.shape}")
     check_finite("joints", joints)
     check_finite("local_quat", local_quat)
-
-    pos = skeleton.zup_to_yup(joints[:, :NUM_JOINTS]).astype(np.float64)  # (T, 22, 3) Y up
-    # put on the floor, root's first ground position at the origin
-    floor = float(pos[..., 1].min())
-    pos[..., 1] -= floor
-    origin = pos[0, 0] * np.array([1.0, 0.0, 1.0])
-    pos = pos - origin
-    # first frame faces +z
-    fwd0 = _facing(pos[0])
-    yaw0 = float(_yaw_to_face_z(fwd0 / np.linalg.norm(fwd0).clip(1e-9)))
-    q0 = _yrot_quat(yaw0)
-    pos = rot.quat_rotate(q0, pos)
-    global_pos = pos.copy()
-
-    # foot contacts t -> t+1
-    fid = list(FOOT_CONTACT_JOINTS)
-    disp2 = ((global_pos[1:, fid] - global_pos[:-1, fid]) ** 2).sum(-1)  # (T-1, 4)
-    contacts = (disp2 < config.contact_threshold).astype(np.float64)
-
-    # heading per frame: the smoothed facing direction; first frame defined as +z
-    forward = _facing(global_pos)
-    if config.facing_sigma > 0:
-        forward = gaussian_filter1d(forward, config.facing_sigma, axis=0, mode="nearest")
-    forward = forward / np.linalg.norm(forward, axis=-1, keepdims=True).clip(1e-9)
-    yaw = _yaw_to_face_z(forward)
-    yaw[0] = 0.0
-    r_rot = _yrot_quat(yaw)  # (T, 4): world -> heading frame
-
-    # root velocities
-    velocity = rot.quat_rotate(r_rot[1:], global_pos[1:, 0] - global_pos[:-1, 0])  # (T-1, 3)
-    # w >= 0 first: HumanML3D's code takes arcsin(q_y) as it comes, which flips the sign of the
-    # turn on a frame where the heading crosses +-180 degrees (w < 0 there)
-    r_velocity = rot.quat_canonical(rot.quat_mul(r_rot[1:], rot.quat_conj(r_rot[:-1])))
-    r_velocity = np.arcsin(np.clip(r_velocity[:, 2:3], -1.0, 1.0))
-
-    # rotation-invariant positions: x, z relative to the root, in the heading frame
-    ric = global_pos.copy()
-    ric[..., 0] -= ric[:, 0:1, 0]
-    ric[..., 2] -= ric[:, 0:1, 2]
-    ric = rot.quat_rotate(r_rot[:, None, :], ric)
-    root_y = ric[:, 0, 1:2]
-
-    # joint velocities in the heading frame of t
-    local_vel = rot.quat_rotate(r_rot[:-1, None, :], global_pos[1:] - global_pos[:-1])
-
-    # 6D local rotations of joints 1..21, expressed in the Y-up frame: R_yup = P R P^T
-    R = rot.quat_to_matrix(rot.quat_normalize(local_quat[:, 1:NUM_JOINTS]))
-    R_yup = _P @ R @ _P.T
-    rot6d = rot.matrix_to_6d(R_yup).reshape(T, -1)
-
-    feats = np.concatenate(
-        [
-            r_velocity,
-            velocity[:, [0, 2]],
-            root_y[:-1],
-            ric[:-1, 1:].reshape(T - 1, -1),
-            rot6d[:-1],
-            local_vel.reshape(T - 1, -1),
-            contacts,
-        ],
-        axis=-1,
-    )
-    return feats, Canonical(floor=floor, origin=np.array([origin[2], origin[0]]), yaw=yaw0)
+    feats, floor, origin, yaw0 = _features_of_batch(joints[None], local_quat[None], config)
+    return feats[0], Canonical(floor=float(floor[0]), origin=np.array([origin[0, 2], origin[0, 0]]), yaw=float(yaw0[0]))
 
 
 def joints_to_features_batch(joints, local_quat, config: FeatureConfig = FeatureConfig()) -> np.ndarray:
@@ -304,46 +243,64 @@ def joints_to_features_batch(joints, local_quat, config: FeatureConfig = Feature
         check_finite(f"joints[{k}]", joints[k])
         check_finite(f"local_quat[{k}]", local_quat[k])
 
+    return _features_of_batch(joints, local_quat, config)[0]
+
+
+def _features_of_batch(joints: np.ndarray, local_quat: np.ndarray, config: FeatureConfig):
+    """The features of ``n`` checked clips of one length, (n, T, 22 or 24, 3) joints and
+    (n, T, >= 22, 4) local rotations: ``(features (n, T-1, 263), floor (n,), origin (n, 3), yaw0 (n,))``."""
+    n, T = joints.shape[:2]
     pos = skeleton.zup_to_yup(joints[:, :, :NUM_JOINTS]).astype(np.float64)  # (n, T, 22, 3) Y up
+    # put on the floor, root's first ground position at the origin
     floor = pos[..., 1].min(axis=(1, 2))
     pos[..., 1] -= floor[:, None, None]
     origin = pos[:, 0, 0] * np.array([1.0, 0.0, 1.0])
     pos = pos - origin[:, None, None]
+    # first frame faces +z
     fwd0 = _facing(pos[:, 0])
     yaw0 = _yaw_to_face_z(fwd0 / np.linalg.norm(fwd0, axis=-1, keepdims=True).clip(1e-9))
     q0 = _yrot_quat(yaw0)
     pos = rot.quat_rotate(q0[:, None, None], pos)
     global_pos = pos.copy()
 
+    # foot contacts t -> t+1
     fid = list(FOOT_CONTACT_JOINTS)
     disp2 = ((global_pos[:, 1:, fid] - global_pos[:, :-1, fid]) ** 2).sum(-1)  # (n, T-1, 4)
     contacts = (disp2 < config.contact_threshold).astype(np.float64)
 
+    # heading per frame: the smoothed facing direction; first frame defined as +z
     forward = _facing(global_pos)
     if config.facing_sigma > 0:
         forward = gaussian_filter1d(forward, config.facing_sigma, axis=1, mode="nearest")
     forward = forward / np.linalg.norm(forward, axis=-1, keepdims=True).clip(1e-9)
     yaw = _yaw_to_face_z(forward)
     yaw[:, 0] = 0.0
-    r_rot = _yrot_quat(yaw)  # (n, T, 4)
+    r_rot = _yrot_quat(yaw)  # (n, T, 4): world -> heading frame
 
-    velocity = rot.quat_rotate(r_rot[:, 1:], global_pos[:, 1:, 0] - global_pos[:, :-1, 0])
+    # root velocities
+    velocity = rot.quat_rotate(r_rot[:, 1:], global_pos[:, 1:, 0] - global_pos[:, :-1, 0])  # (n, T-1, 3)
+    # w >= 0 first: HumanML3D's code takes arcsin(q_y) as it comes, which flips the sign of the
+    # turn on a frame where the heading crosses +-180 degrees (w < 0 there)
     r_velocity = rot.quat_canonical(rot.quat_mul(r_rot[:, 1:], rot.quat_conj(r_rot[:, :-1])))
     r_velocity = np.arcsin(np.clip(r_velocity[..., 2:3], -1.0, 1.0))
 
+    # rotation-invariant positions: x, z relative to the root, in the heading frame
     ric = global_pos.copy()
     ric[..., 0] -= ric[:, :, 0:1, 0]
     ric[..., 2] -= ric[:, :, 0:1, 2]
     ric = rot.quat_rotate(r_rot[:, :, None, :], ric)
     root_y = ric[:, :, 0, 1:2]
 
+    # joint velocities in the heading frame of t
     local_vel = rot.quat_rotate(r_rot[:, :-1, None, :], global_pos[:, 1:] - global_pos[:, :-1])
 
+    # 6D local rotations of joints 1..21, expressed in the Y-up frame: R_yup = P R P^T
     R = rot.quat_to_matrix(rot.quat_normalize(local_quat[:, :, 1:NUM_JOINTS]))
     R_yup = _P @ R @ _P.T
     rot6d = rot.matrix_to_6d(R_yup).reshape(n, T, -1)
-    return np.concatenate([r_velocity, velocity[..., [0, 2]], root_y[:, :-1], ric[:, :-1, 1:].reshape(n, T - 1, -1),
-                           rot6d[:, :-1], local_vel.reshape(n, T - 1, -1), contacts], axis=-1)
+    feats = np.concatenate([r_velocity, velocity[..., [0, 2]], root_y[:, :-1], ric[:, :-1, 1:].reshape(n, T - 1, -1),
+                            rot6d[:, :-1], local_vel.reshape(n, T - 1, -1), contacts], axis=-1)
+    return feats, floor, origin, yaw0
 
 
 def motion_to_features(motion: Motion, config: FeatureConfig = FeatureConfig()) -> tuple[np.ndarray, Canonical]:
