@@ -121,11 +121,12 @@ class ReferenceFrames:
         return torch.cat([self.body_lin_vel[:, 0], self.root_ang_vel_local, self.joint_ang_vel.reshape(k, -1)], -1)
 
 
-def _central(x: np.ndarray, fps: float) -> np.ndarray:
-    """Central finite differences along axis 0 (one-sided at the ends), times ``fps``."""
+def _central(x, fps: float):
+    """Central finite differences along axis 0 (one-sided at the ends), times ``fps``; a numpy
+    array or a torch tensor (time first) in, the same kind out."""
+    v = x * 0.0 + 0.0  # a new array or tensor of the same kind, dtype and device
     if x.shape[0] == 1:
-        return np.zeros_like(x)
-    v = np.empty_like(x)
+        return v
     v[1:-1] = (x[2:] - x[:-2]) * (0.5 * fps)
     v[0] = (x[1] - x[0]) * fps
     v[-1] = (x[-1] - x[-2]) * fps
@@ -199,17 +200,6 @@ def _quat_continuous_torch(q: torch.Tensor) -> torch.Tensor:
     return torch.where(flips % 2 == 1, -q, q)
 
 
-def _central_torch(x: torch.Tensor, fps: float) -> torch.Tensor:
-    """:func:`_central` of a torch tensor (time first)."""
-    if x.shape[0] == 1:
-        return torch.zeros_like(x)
-    v = torch.empty_like(x)
-    v[1:-1] = (x[2:] - x[:-2]) * (0.5 * fps)
-    v[0] = (x[1] - x[0]) * fps
-    v[-1] = (x[-1] - x[-2]) * fps
-    return v
-
-
 def _rot_rate_torch(q: torch.Tensor, fps: float, world: bool) -> torch.Tensor:
     """:func:`_rot_rate` of a torch tensor (time first)."""
     T = q.shape[0]
@@ -251,7 +241,7 @@ def _reference_tensors(motions: list[Motion], lengths: np.ndarray, fps: float, o
         glob = _quat_continuous_torch(glob)
         local, pos, glob = local[:, :, order], pos[:, :, order], glob[:, :, order]
         vals = {"root_pos": root, "root_quat": local[:, :, 0], "local_quat": local, "body_pos": pos,
-                "body_quat": glob, "body_lin_vel": _central_torch(pos, fps),
+                "body_quat": glob, "body_lin_vel": _central(pos, fps),
                 "body_ang_vel": _rot_rate_torch(glob, fps, world=True),
                 "root_ang_vel_local": _rot_rate_torch(local[:, :, 0], fps, world=False),
                 "joint_ang_vel": _rot_rate_torch(local[:, :, 1:], fps, world=False)}
