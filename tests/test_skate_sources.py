@@ -30,7 +30,7 @@ def _check_sum(j, q, s):
     """touching summed over the feet is the metric's skate_touching; the kinds add up to it."""
     pm = physics_metrics_arrays(j[None], q[None], FPS, BODY, PhysicsMetricsConfig(fps=FPS))
     assert s.touching.sum() == pytest.approx(pm.skate_touching[0], abs=1e-9)
-    np.testing.assert_allclose(s.sliding + s.rolling + s.chatter, s.touching, atol=1e-12)
+    np.testing.assert_allclose(s.sliding + s.rolling + s.chatter + s.hover, s.touching, atol=1e-12)
 
 
 def test_planted_foot_sliding_at_known_speed():
@@ -42,8 +42,10 @@ def test_planted_foot_sliding_at_known_speed():
     # all four foot bodies touch: each gives a quarter of the displacement per frame pair
     assert s.touching.sum() == pytest.approx(1000 * v / FPS, rel=1e-9)
     np.testing.assert_allclose(s.sliding, s.touching)
-    assert s.rolling.sum() == 0 and s.chatter.sum() == 0
+    assert s.rolling.sum() == 0 and s.chatter.sum() == 0 and s.hover.sum() == 0
+    assert s.bounces.sum() == 0
     np.testing.assert_allclose(s.mean_slip_speed(), v, rtol=1e-9)
+    np.testing.assert_allclose(s.slipping_share(), 1.0)
     np.testing.assert_allclose(s.contact_share, 1.0)
 
 
@@ -66,6 +68,7 @@ def test_foot_rolling_over_its_toe_is_rolling():
     assert s.touching[0, 1] > 0.05  # the toe joint moves while its box touches
     assert s.rolling[0, 1] == pytest.approx(s.touching[0, 1])
     assert s.sliding[0, 1] == 0 and s.chatter[0, 1] == 0
+    assert s.slipping_share()[1] == 0  # the pivot edge's corners stay put
     assert s.touching[0, 2:].sum() == 0  # the right foot stays put
     # the same foot translated instead slides
     j2, q2 = _rest(T, -0.001)
@@ -74,9 +77,9 @@ def test_foot_rolling_over_its_toe_is_rolling():
     assert s2.sliding[0, 1] > 0 and s2.rolling[0, 1] == 0
 
 
-def test_hovering_is_not_counted_and_low_hover_is_chatter():
+def test_hovering_is_not_counted_and_low_hover_is_hover():
     v = 0.3
-    for lowest, kind in ((0.015, None), (0.003, "chatter")):
+    for lowest, kind in ((0.015, None), (0.003, "hover")):
         j, q = _rest(T, lowest)
         j[..., 0] += v * np.arange(T)[:, None] / FPS
         s = skate_sources_arrays(j, q, FPS, BODY)
@@ -84,12 +87,13 @@ def test_hovering_is_not_counted_and_low_hover_is_chatter():
         assert s.sliding.sum() == 0 and s.rolling.sum() == 0
         np.testing.assert_allclose(s.contact_share, 0.0)
         if kind is None:  # in the metric's 2 cm Skate, but not touching: no part of the split
-            assert s.touching.sum() == 0 and s.chatter.sum() == 0
+            assert s.touching.sum() == 0 and s.hover.sum() == 0
         else:
-            assert s.chatter.sum() == pytest.approx(1000 * v / FPS)
+            assert s.hover.sum() == pytest.approx(1000 * v / FPS)
+        assert s.chatter.sum() == 0
     # geometric contact (kinematic motions): the 3 mm foot counts as in contact, so it slides
     s = skate_sources_arrays(j, q, FPS, BODY, SkateSourcesConfig(point_contact_height=0.005))
-    assert s.sliding.sum() == pytest.approx(1000 * v / FPS) and s.chatter.sum() == 0
+    assert s.sliding.sum() == pytest.approx(1000 * v / FPS) and s.hover.sum() == 0
 
 
 def test_bouncing_foot_is_chatter():
@@ -102,6 +106,11 @@ def test_bouncing_foot_is_chatter():
     _check_sum(j, q, s)
     assert s.chatter.sum() == pytest.approx(s.touching.sum()) and s.touching.sum() > 0
     np.testing.assert_allclose(s.contact_share, 0.5)
+    # out of contact in frames 1, 3, ..., 11: the last run touches the clip's end
+    np.testing.assert_allclose(s.bounces, 5)
+    np.testing.assert_allclose(s.bounce_rate(), 5 / (T / FPS))
+    s = skate_sources_arrays(j, q, FPS, BODY, SkateSourcesConfig(max_bounce_s=0.01))
+    assert s.bounces.sum() == 0  # 1-frame runs (33 ms) are longer than 10 ms
 
 
 def test_motion_api_and_bad_input():

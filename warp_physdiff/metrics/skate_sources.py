@@ -11,8 +11,13 @@ ways, which this module tells apart per foot body and frame pair ``t -> t+1``:
 * **rolling**: the body is in contact in both frames and at least one of those contact points
   stays put (moves at most ``fixed_speed / fps``) while the joint moves: the foot pivots over a
   toe or heel edge;
-* **chatter**: the body touches by the 5 mm rule in both frames but is out of contact in at
-  least one of them: it lifts and comes back (bouncing at the contact) or hovers within 5 mm.
+* **chatter**: the body touches by the 5 mm rule in both frames and is in contact in exactly
+  one of them: it lifts off, comes down, or bounces at the contact;
+* **hover**: the body touches by the 5 mm rule in both frames but is in contact in neither:
+  it skims the ground within 5 mm.
+
+Bounces are counted too: runs of frames out of contact lasting at most ``max_bounce_s`` between
+two frames in contact.
 
 Contact points are those of the simulator (``kernels/contact.py``): for every geom of the body,
 a sphere's centre, a capsule's two end-sphere centres, a box's 8 corners; the point's lowest
@@ -21,7 +26,7 @@ below ``point_contact_height`` (0: it penetrates the ground, when the simulator'
 acts on it; the damper may make the force briefly pull, so penetration > 0 is the contact rule,
 not the force sign). A body is in contact when any of its points is.
 
-The split is exact: ``sliding + rolling + chatter = touching``, and ``touching`` summed over the
+The split is exact: ``sliding + rolling + chatter + hover = touching``, and ``touching`` summed over the
 four foot bodies is :attr:`PhysicsMetrics.skate_touching` at the same frame rate (each frame
 pair's sum over feet divided by the number of feet in contact by the 2 cm rule, as the metric
 does). Velocities are finite differences over one frame (1 / fps), not the simulator's own.
@@ -37,7 +42,7 @@ from ..body.spec import BodySpec, default_body
 from ..motion import rotations as rot
 from ..motion.motion import Motion, check_finite
 from ..sim.types import _contact_points
-from .physics import FOOT_BODIES, body_lowest_points
+from .physics import FOOT_BODIES, _runs, body_lowest_points
 
 __all__ = ["SkateSourcesConfig", "SkateSources", "foot_contact_points", "skate_sources_arrays", "skate_sources"]
 
@@ -54,15 +59,17 @@ class SkateSourcesConfig:
             height [m]; 0 is the simulator's rule (penetration > 0); give ``touch_height`` for
             kinematic motions (geometric contact only).
         fixed_speed: a contact point moving horizontally at most this fast stays put [m/s].
+        max_bounce_s: longest run out of contact between two contacts that counts as a bounce [s].
     """
 
     touch_height: float = 0.005
     contact_height: float = 0.02
     point_contact_height: float = 0.0
     fixed_speed: float = 0.05
+    max_bounce_s: float = 0.1
 
     def validate(self) -> None:
-        for name in ("touch_height", "contact_height", "fixed_speed"):
+        for name in ("touch_height", "contact_height", "fixed_speed", "max_bounce_s"):
             v = getattr(self, name)
             if not (np.isfinite(v) and v >= 0):
                 raise ValueError(f"SkateSourcesConfig.{name}: expected a finite number >= 0, got {v!r}")
@@ -80,20 +87,28 @@ class SkateSources:
         slip_sum: (N, 4) sum over (contact point, frame pair) in contact in both frames of the
             point's horizontal speed [m/s]; ``slip_sum / slip_count`` is the mean slip speed.
         slip_count: (N, 4) number of those (point, frame pair) terms.
+        slip_fast: (N, 4) how many of them move faster than ``fixed_speed``.
         touching: (N, 4) the foot body's part of ``skate_touching`` [mm per frame pair].
         sliding: (N, 4) part of ``touching`` from sliding frame pairs [mm].
         rolling: (N, 4) part from rolling frame pairs [mm].
-        chatter: (N, 4) part from chatter frame pairs [mm].
+        chatter: (N, 4) part from chatter frame pairs (in contact in one of the two frames) [mm].
+        hover: (N, 4) part from hover frame pairs (in contact in neither frame) [mm].
+        bounces: (N, 4) bounces (short runs out of contact between two contacts) per motion.
+        duration: (N,) length of each motion [s] (``T / fps``).
         fps: the frame rate the split was computed at [Hz].
     """
 
     contact_share: np.ndarray
     slip_sum: np.ndarray
     slip_count: np.ndarray
+    slip_fast: np.ndarray
     touching: np.ndarray
     sliding: np.ndarray
     rolling: np.ndarray
     chatter: np.ndarray
+    hover: np.ndarray
+    bounces: np.ndarray
+    duration: np.ndarray
     fps: float
 
     @staticmethod
@@ -110,6 +125,16 @@ class SkateSources:
         """(4,) slip speed of the contact points in contact, pooled over motions [m/s] (nan if none)."""
         c = self.slip_count.sum(0)
         return np.where(c > 0, self.slip_sum.sum(0) / np.maximum(c, 1), np.nan)
+
+    def bounce_rate(self) -> np.ndarray:
+        """(4,) bounces per second of motion, pooled over motions."""
+        return self.bounces.sum(0) / self.duration.sum()
+
+    def slipping_share(self) -> np.ndarray:
+        """(4,) fraction of the (contact point, frame pair) terms in contact that move faster
+        than ``fixed_speed``, pooled over motions (nan if none)."""
+        c = self.slip_count.sum(0)
+        return np.where(c > 0, self.slip_fast.sum(0) / np.maximum(c, 1), np.nan)
 
 
 def foot_contact_points(body: BodySpec | None = None) -> list[tuple[np.ndarray, np.ndarray]]:
@@ -163,8 +188,10 @@ def skate_sources_arrays(joints, global_quat, fps: float, body: BodySpec | None 
     contrib = np.where(touching, disp, 0.0) / np.maximum(n_c, 1)[..., None]  # (N, T-1, 4) [m]
     fixed = config.fixed_speed / fps
     shape = (N, 4)
-    share, slip_sum, slip_cnt = np.zeros(shape), np.zeros(shape), np.zeros(shape)
-    kinds = {k: np.zeros(shape) for k in ("sliding", "rolling", "chatter")}
+    share, slip_sum, slip_cnt, slip_fast = np.zeros(shape), np.zeros(shape), np.zeros(shape), np.zeros(shape)
+    kinds = {k: np.zeros(shape) for k in ("sliding", "rolling", "chatter", "hover")}
+    bounces = np.zeros(shape)
+    max_run = config.max_bounce_s * fps
     for f, (pts, rad) in enumerate(foot_contact_points(body)):
         b = feet[f]
         q = np.broadcast_to(global_quat[:, :, b, None, :], (N, T, len(pts), 4))
@@ -176,17 +203,23 @@ def skate_sources_arrays(joints, global_quat, fps: float, body: BodySpec | None 
         both_pt = pc[:, 1:] & pc[:, :-1]
         slip_sum[:, f] = (move * both_pt).sum((1, 2)) * fps
         slip_cnt[:, f] = both_pt.sum((1, 2))
+        slip_fast[:, f] = (both_pt & (move > fixed)).sum((1, 2))
         either_pt = pc[:, 1:] | pc[:, :-1]
         anchor = np.where(either_pt, move, np.inf).min(-1)  # (N, T-1): the stillest point in contact
         both_body = bc[:, 1:] & bc[:, :-1]
         c = contrib[..., f]
-        kinds["chatter"][:, f] = np.where(~both_body, c, 0.0).mean(1)
+        one_body = bc[:, 1:] ^ bc[:, :-1]
+        kinds["chatter"][:, f] = np.where(one_body, c, 0.0).mean(1)
+        kinds["hover"][:, f] = np.where(~(bc[:, 1:] | bc[:, :-1]), c, 0.0).mean(1)
+        for i in range(N):
+            bounces[i, f] = sum(1 for a, e in _runs(~bc[i]) if a > 0 and e < T and e - a <= max_run + 1e-9)
         kinds["rolling"][:, f] = np.where(both_body & (anchor <= fixed), c, 0.0).mean(1)
         kinds["sliding"][:, f] = np.where(both_body & (anchor > fixed), c, 0.0).mean(1)
     mm = 1000.0
-    return SkateSources(contact_share=share, slip_sum=slip_sum, slip_count=slip_cnt, touching=contrib.mean(1) * mm,
+    return SkateSources(contact_share=share, slip_sum=slip_sum, slip_count=slip_cnt, slip_fast=slip_fast,
+                        touching=contrib.mean(1) * mm,
                         sliding=kinds["sliding"] * mm, rolling=kinds["rolling"] * mm, chatter=kinds["chatter"] * mm,
-                        fps=float(fps))
+                        hover=kinds["hover"] * mm, bounces=bounces, duration=np.full(N, T / fps), fps=float(fps))
 
 
 def skate_sources(motions: Motion | list[Motion], fps: float | None = None, body: BodySpec | None = None,
