@@ -1,8 +1,8 @@
-"""Kinds of foot skate: the touching part of the Skate metric split into sliding, rolling and chatter.
+"""Kinds of foot skate: the touching part of the Skate metric split into sliding, rolling, chatter and hover.
 
 :attr:`PhysicsMetrics.skate_touching` counts the horizontal displacement of the foot joints
 (L_Ankle, L_Foot, R_Ankle, R_Foot) over frame pairs where the foot body's lowest geometry point
-is at most 5 mm high in both frames. A joint can move while its body touches the ground in three
+is at most 5 mm high in both frames. A joint can move while its body touches the ground in four
 ways, which this module tells apart per foot body and frame pair ``t -> t+1``:
 
 * **sliding**: the body is in contact in both frames and every contact point in contact at
