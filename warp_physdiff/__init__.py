@@ -39,6 +39,7 @@ for _module, _names in {
                   "sample_loop", "ClassifierFreeGuidance", "TextEncoder", "MotionGenerator", "TrainConfig",
                   "train_denoiser", "load_denoiser"],
     "metrics.physics": ["PhysicsMetricsConfig", "PhysicsMetrics", "physics_metrics"],
+    "metrics.skate_sources": ["SkateSourcesConfig", "SkateSources", "skate_sources"],
     "metrics.evaluator": ["Evaluator", "EvaluatorConfig", "train_evaluator_on_corpus"],
     "metrics.evaluation": ["ProtocolConfig", "EvaluationTable", "evaluate_tables"],
     "export.usd": ["UsdExportOptions", "export_usd"],

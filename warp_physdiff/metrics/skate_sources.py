@@ -41,7 +41,7 @@ import numpy as np
 from ..body.spec import BodySpec, default_body
 from ..motion import rotations as rot
 from ..motion.motion import Motion, check_finite
-from ..sim.types import _contact_points
+from ..sim.types import contact_points
 from .physics import FOOT_BODIES, _runs, body_lowest_points
 
 __all__ = ["SkateSourcesConfig", "SkateSources", "foot_contact_points", "skate_sources_arrays", "skate_sources"]
@@ -143,7 +143,7 @@ def foot_contact_points(body: BodySpec | None = None) -> list[tuple[np.ndarray, 
     body = body or default_body()
     out = []
     for b in FOOT_BODIES:
-        pr = [pr for g in body.geoms if g.body == b for pr in _contact_points(g)]
+        pr = [pr for g in body.geoms if g.body == b for pr in contact_points(g)]
         if not pr:
             raise ValueError(f"body: foot body {body.names[b]!r} has no collision geometry")
         out.append((np.array([p for p, _ in pr], dtype=np.float64), np.array([r for _, r in pr], dtype=np.float64)))

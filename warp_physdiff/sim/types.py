@@ -26,7 +26,7 @@ from ..body.spec import BodySpec, geom_extent_z
 from ..kernels.contact import MAX_POINTS_PER_BODY
 from ..motion import rotations as rot
 
-__all__ = ["SimConfig", "Model", "State", "Control", "TorchState", "TorchControl", "depth_first_order"]
+__all__ = ["SimConfig", "Model", "State", "Control", "TorchState", "TorchControl", "contact_points", "depth_first_order"]
 
 
 @dataclass(frozen=True)
@@ -165,8 +165,10 @@ def _lowest_rest_point(spec: BodySpec, order: np.ndarray) -> float:
     return float(low)
 
 
-def _contact_points(geom) -> list[tuple[np.ndarray, float]]:
-    """(point in the body frame [m], radius [m]) of a geom's contact candidates."""
+def contact_points(geom) -> list[tuple[np.ndarray, float]]:
+    """The ground-contact candidates of one geom, as the simulator uses them: a list of (point in
+    the body frame (3,) [m], radius [m]); a sphere's centre, a capsule's two end centres, a box's
+    eight corners (radius 0)."""
     R = rot.quat_to_matrix(np.asarray(geom.quat, dtype=np.float64))
     c = np.asarray(geom.pos, dtype=np.float64)
     if geom.type == GeomType.SPHERE:
@@ -288,7 +290,7 @@ class Model:
             start.append(len(pts))
             for g in spec.geoms:
                 if g.body == order[b]:
-                    for p, r in _contact_points(g):
+                    for p, r in contact_points(g):
                         pts.append(p)
                         radius.append(r)
                         mu.append(float(g.friction))
