@@ -153,3 +153,41 @@ def test_cuda_env_matches_cpu_and_trains():
     torch.testing.assert_close(rg.cpu(), rc, rtol=0, atol=1e-3)
     res = train(gpu, Args(epochs=1, num_steps=4, minibatch_size=24, hidden=(32,), progress_bar=False))
     assert res.epoch == 1 and np.isfinite(res.metrics[0]["charts/mean_reward"])
+
+
+def test_foot_slip_of_a_sliding_and_a_turning_body(env):
+    """ImitationEnv.foot_slip against an independent computation: the synthetic walk's feet go
+    1-2 cm into the ground without the reset lift; moved as a rigid body, every foot contact point
+    in contact slides at the body's velocity (translation) or at omega x (p - root) (a yaw turn
+    about the root); lifted clear, no foot is in contact and the slip is 0."""
+    from scipy.spatial.transform import Rotation
+
+    B = env.num_envs
+    everyone = torch.ones(B, dtype=torch.bool)
+    env.reset_to(torch.zeros(B, dtype=torch.long), torch.tensor([0, 5, 10, 15, 20, 25]), lift=False)
+    q = env.state.torch().q.clone()
+    qd = torch.zeros_like(env.state.torch().qd)
+    qd[:, 0:3] = torch.tensor([0.3, -0.4, 0.1])  # root linear velocity, world [m/s]
+    env._write_state(env.state, everyone, q, qd)
+    torch.testing.assert_close(env.foot_slip(), torch.full((B,), 0.3 ** 2 + 0.4 ** 2), rtol=1e-5, atol=0)
+
+    wz = 1.5  # yaw rate [rad/s]; qd[3:6] is the root's angular velocity in the root frame
+    t = env.state.torch()
+    root_R = Rotation.from_quat(t.body_quat[:, 0].numpy()[:, [1, 2, 3, 0]])
+    qd = torch.zeros_like(qd)
+    qd[:, 3:6] = torch.as_tensor(root_R.inv().apply(np.array([0.0, 0.0, wz])), dtype=qd.dtype)
+    env._write_state(env.state, everyone, q, qd)
+    t = env.state.torch()
+    pb, fp = env._point_body.numpy(), env._foot_points.numpy()
+    expected = np.zeros(B)
+    for b in range(B):
+        R = Rotation.from_quat(t.body_quat[b].numpy()[pb[fp]][:, [1, 2, 3, 0]])
+        p = t.body_pos[b].numpy()[pb[fp]] + R.apply(env._point_pos[fp].numpy())
+        down = p[:, 2] - env._point_radius[fp].numpy() < 0.0
+        assert down.any()
+        rel = p[down, :2] - t.body_pos[b, 0, :2].numpy()
+        expected[b] = (wz ** 2 * (rel ** 2).sum(-1)).mean()
+    np.testing.assert_allclose(env.foot_slip().numpy(), expected, rtol=1e-4)
+
+    env.reset_to(torch.zeros(B, dtype=torch.long), torch.tensor([0, 5, 10, 15, 20, 25]))  # lifted clear
+    assert (env.foot_slip() == 0).all()

@@ -204,13 +204,16 @@ def test_ppo_trains_alike_on_static_step_outputs():
         assert torch.equal(a, b)
 
 
-@pytest.mark.parametrize("flag, field", [("--graph-env-step", "cuda_graph_step"),
-                                         ("--observation-kernel", "observation_kernel")])
-def test_train_imitation_cli_env_flags(tmp_path, capsys, flag, field):
+@pytest.mark.parametrize("flags, read, value", [
+    (["--graph-env-step"], lambda c: c.cuda_graph_step, True),
+    (["--observation-kernel"], lambda c: c.observation_kernel, True),
+    (["--foot-slip-penalty", "0.5"], lambda c: c.reward.foot_slip_penalty, 0.5)],
+    ids=["graph-env-step", "observation-kernel", "foot-slip-penalty"])
+def test_train_imitation_cli_env_flags(tmp_path, capsys, flags, read, value):
     import json
 
     from warp_physdiff.cli import main
-    from warp_physdiff.imitation.projector import PhysicsProjector
+    from warp_physdiff.imitation.export import load_policy
 
     corpus = tmp_path / "corpus"
     (corpus / "motions").mkdir(parents=True)
@@ -219,11 +222,12 @@ def test_train_imitation_cli_env_flags(tmp_path, capsys, flag, field):
     (corpus / "index.json").write_text(json.dumps({"version": 1, "fps": 30, "clips": clips}))
     out = tmp_path / "run"
     argv = ["train-imitation", "--corpus", str(corpus), "--out", str(out), "--device", "cpu", "--num-envs", "4",
-            "--num-steps", "2", "--minibatch-size", "8", "--epochs", "1", "--no-progress", flag]
-    assert main(argv) == 0  # on CPU the graphed step is ignored (an eager run); the kernel runs
+            "--num-steps", "2", "--minibatch-size", "8", "--epochs", "1", "--no-progress", *flags]
+    assert main(argv) == 0  # on CPU the graphed step is ignored (an eager run); the kernel and the penalty run
     assert "epochs done: 1" in capsys.readouterr().out
-    # the checkpoint's env config keeps the switch, and the projector built from it uses it
-    assert getattr(PhysicsProjector(out / "checkpoints" / "epoch_000001").env_config, field) is True
+    # the checkpoint's env config keeps the setting (a resumed run and the projector read it there)
+    _, cfg, _ = load_policy(out / "checkpoints" / "epoch_000001")
+    assert read(cfg) == value
 
 
 def test_the_eager_step_rebinds_only_what_the_graphed_step_keeps():

@@ -37,6 +37,9 @@ def register(sub) -> None:
                    help="stop with a checkpoint after this many seconds (0: no limit)")
     p.add_argument("--reward-joint-mean", action="store_true",
                    help="average the reward's per-joint errors instead of summing them (the paper sums)")
+    p.add_argument("--foot-slip-penalty", type=float, default=0.0,
+                   help="weight of the feet's mean squared slip speed in contact in the reward "
+                        "(RewardConfig.foot_slip_penalty; 0, the default, is off)")
     p.add_argument("--graph-env-step", action="store_true",
                    help="on CUDA, replay each env step as one CUDA graph (ImitationEnvConfig.cuda_graph_step)")
     p.add_argument("--observation-kernel", action="store_true",
@@ -63,7 +66,8 @@ def run(a: argparse.Namespace) -> int:
     world = init_distributed(a.backend) if a.distributed else None
     try:
         res = train_imitation(a.corpus, a.out, device=a.device, num_envs=a.num_envs, args=args,
-                              env_config=ImitationEnvConfig(seed=a.seed, reward=RewardConfig(joint_mean=a.reward_joint_mean),
+                              env_config=ImitationEnvConfig(seed=a.seed, reward=RewardConfig(joint_mean=a.reward_joint_mean,
+                                                                                                 foot_slip_penalty=a.foot_slip_penalty),
                                                             cuda_graph_step=a.graph_env_step,
                                                             observation_kernel=a.observation_kernel),
                               split=a.split, max_clips=a.max_clips,

@@ -46,6 +46,7 @@ import numpy as np
 import torch
 import warp as wp
 
+from ..body import skeleton
 from ..body.spec import BodySpec, default_body
 from ..kernels.observation import imitation_observation_warp
 from ..motion import rotations as rot
@@ -172,6 +173,10 @@ class ImitationEnv:
         self._point_body = torch.repeat_interleave(torch.arange(len(count), device=dev), torch.as_tensor(count, device=dev))
         self._point_pos = wp.to_torch(self.model.point_pos)[pidx].clone()
         self._point_radius = wp.to_torch(self.model.point_radius)[pidx].clone()
+        # the feet's contact points (ankle and toe bodies; the body order is depth-first)
+        smpl_of_body = torch.as_tensor(skeleton.DFS_TO_SMPL, device=dev)[self._point_body]
+        feet = torch.as_tensor(skeleton.LEFT_FOOT_JOINTS + skeleton.RIGHT_FOOT_JOINTS, device=dev)
+        self._foot_points = torch.nonzero(torch.isin(smpl_of_body, feet)).flatten()
         wl = [config.wrench_force_limit] * 3 + [config.wrench_torque_limit] * 3
         self._wrench_limit = torch.tensor(wl, device=dev, dtype=torch.float32)
         # the graphed step (CUDA only; on CPU the option is ignored and step() runs eagerly)
@@ -192,6 +197,22 @@ class ImitationEnv:
         t = (state or self.state).torch()
         observe = imitation_observation_warp if self.config.observation_kernel else imitation_observation
         return observe(t.body_pos, t.body_quat, t.body_lin_vel, t.body_ang_vel, self._future(self.clip, self.frame))
+
+    def foot_slip(self, state=None) -> torch.Tensor:
+        """Mean squared horizontal speed [m^2/s^2] ``[B]`` of the foot bodies' contact points that
+        are in ground contact (below the ground by the simulator's rule: centre height minus radius
+        under ``SimConfig.ground_height``) in ``state`` (default: the current one); 0 where no foot
+        point is in contact. A point's velocity is its body's origin velocity plus
+        ``omega x (R p)`` (world frame, Z up)."""
+        t = (state or self.state).torch()
+        B = self.num_envs
+        pb = self._point_body[self._foot_points]
+        arm = rot.quat_rotate(t.body_quat[:, pb], self._point_pos[self._foot_points].expand(B, -1, 3))
+        height = t.body_pos[:, pb, 2] + arm[..., 2] - self._point_radius[self._foot_points]
+        vel = t.body_lin_vel[:, pb] + torch.cross(t.body_ang_vel[:, pb], arm, dim=-1)
+        down = (height < self.model.config.ground_height).to(vel.dtype)
+        slip2 = (vel[..., :2] ** 2).sum(-1)
+        return (slip2 * down).sum(-1) / down.sum(-1).clamp_min(1.0)
 
     def lift(self, ref: ReferenceFrames) -> torch.Tensor:
         """Upward shift [m] ``[k]`` that leaves ``init_clearance`` under the lowest contact point of ``ref``."""
@@ -282,8 +303,10 @@ class ImitationEnv:
         t = s_out.torch()
         B = self.num_envs
         local = rot.quat_normalize(t.q[:, 7:].reshape(B, 23, 4))
+        slip = self.foot_slip(s_out) if self.config.reward.foot_slip_penalty > 0 else None
         reward, terms = imitation_reward(local, ref.local_quat[:, 1:], t.qd[:, 6:].reshape(B, 23, 3), ref.joint_ang_vel,
-                                         t.body_pos, ref.body_pos, t.body_quat, ref.body_quat, w, self.config.reward)
+                                         t.body_pos, ref.body_pos, t.body_quat, ref.body_quat, w, self.config.reward,
+                                         foot_slip=slip)
         joint_error = (t.body_pos - ref.body_pos).norm(dim=-1).mean(-1)
         bad = (t.nonfinite != 0) | ~torch.isfinite(reward) | ~torch.isfinite(joint_error)
         obs = None

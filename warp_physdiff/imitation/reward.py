@@ -19,6 +19,11 @@ normalised residual root wrench ``a_w`` in [-1, 1] (force and torque over their 
 ``c_w = 0.1``: the policy may use the wrench but pays for it, so it uses the joints when it can.
 On the reference with no wrench the reward is exactly 1.
 
+The foot-slip penalty (ours, off by default): ``c_s * slip`` with ``slip`` the mean squared
+horizontal speed [m^2/s^2] of the foot bodies' contact points that are in ground contact
+(:meth:`ImitationEnv.foot_slip`): a planted foot that slides costs reward, so the policy has a
+reason to keep it still (docs/physdiff.md, "Where the Skate comes from").
+
 Shapes: ``[B, J, ...]`` per-body tensors (any body order, the same for both arguments),
 results ``[B]``.
 """
@@ -56,6 +61,12 @@ class RewardConfig:
     """c_w: weight of the mean squared normalised residual wrench (ours)"""
     joint_mean: bool = False
     """average each error over the joints instead of summing (ours; the paper sums)"""
+    foot_slip_penalty: float = 0.0
+    """c_s: weight of the feet's mean squared slip speed in contact [s^2/m^2] (ours; 0 = off)"""
+
+    def __post_init__(self) -> None:
+        if not (isinstance(self.foot_slip_penalty, (int, float)) and self.foot_slip_penalty >= 0):
+            raise ValueError(f"RewardConfig.foot_slip_penalty: expected a number >= 0, got {self.foot_slip_penalty!r}")
 
 
 def rotation_angle_sq(q_a: torch.Tensor, q_b: torch.Tensor) -> torch.Tensor:
@@ -74,7 +85,8 @@ def imitation_reward(local_quat: torch.Tensor, ref_local_quat: torch.Tensor,
                      body_pos: torch.Tensor, ref_body_pos: torch.Tensor,
                      body_quat: torch.Tensor, ref_body_quat: torch.Tensor,
                      wrench_action: torch.Tensor | None = None,
-                     config: RewardConfig = RewardConfig()) -> tuple[torch.Tensor, dict[str, torch.Tensor]]:
+                     config: RewardConfig = RewardConfig(),
+                     foot_slip: torch.Tensor | None = None) -> tuple[torch.Tensor, dict[str, torch.Tensor]]:
     """The imitation reward ``[B]`` and its terms.
 
     Args:
@@ -84,10 +96,13 @@ def imitation_reward(local_quat: torch.Tensor, ref_local_quat: torch.Tensor,
         body_quat, ref_body_quat: world body orientations ``[B, J, 4]``.
         wrench_action: normalised residual wrench ``[B, 6]`` in [-1, 1], or None (no penalty).
         config: weights and scales.
+        foot_slip: the feet's mean squared slip speed in contact ``[B]`` [m^2/s^2], or None (no
+            foot-slip penalty; it is also off while ``config.foot_slip_penalty`` is 0).
 
     Returns:
         ``(reward [B], terms)`` with ``terms`` the errors ``err_pose``, ``err_vel``, ``err_pos``,
-        ``err_rot``, the ``r_*`` terms and ``wrench_penalty``, each ``[B]``.
+        ``err_rot``, the ``r_*`` terms, ``wrench_penalty`` and, with a foot-slip penalty,
+        ``foot_slip_penalty``, each ``[B]``.
     """
     c = config
     red = (lambda x: x.mean(-1)) if c.joint_mean else (lambda x: x.sum(-1))
@@ -106,4 +121,8 @@ def imitation_reward(local_quat: torch.Tensor, ref_local_quat: torch.Tensor,
         pen = torch.zeros_like(reward)
     terms = {"err_pose": err_pose, "err_vel": err_vel, "err_pos": err_pos, "err_rot": err_rot,
              "r_pose": r_p, "r_vel": r_v, "r_pos": r_j, "r_rot": r_q, "wrench_penalty": pen}
+    if foot_slip is not None and c.foot_slip_penalty > 0:
+        slip_pen = c.foot_slip_penalty * foot_slip
+        terms["foot_slip_penalty"] = slip_pen
+        return reward - pen - slip_pen, terms
     return reward - pen, terms
