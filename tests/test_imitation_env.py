@@ -51,7 +51,8 @@ def test_shapes_dtypes_and_truncation_flags(env):
     assert obs.shape == (6, 790) and r.shape == (6,) and r.dtype == torch.float32
     assert term.dtype == torch.bool and trunc.dtype == torch.bool and info["final_obs"].shape == (6, 790)
     assert torch.isfinite(obs).all() and torch.isfinite(r).all()
-    assert set(info["log"]) >= {"nonfinite", "terminated", "joint_error_m", "r_pose", "wrench_penalty"}
+    assert set(info["log"]) >= {"nonfinite", "terminated", "joint_error_m", "r_pose", "wrench_penalty", "foot_slip_m2_s2"}
+    assert info["log"]["foot_slip_m2_s2"] >= 0 and "foot_slip_penalty" not in info["log"]  # logged, not in the reward
     with pytest.raises(ValueError, match=r"action: expected shape \[6, 75\]"):
         env.step(torch.zeros(6, 74))
 

@@ -303,7 +303,7 @@ class ImitationEnv:
         t = s_out.torch()
         B = self.num_envs
         local = rot.quat_normalize(t.q[:, 7:].reshape(B, 23, 4))
-        slip = self.foot_slip(s_out) if self.config.reward.foot_slip_penalty > 0 else None
+        slip = self.foot_slip(s_out)  # logged always; in the reward only with a foot-slip penalty
         reward, terms = imitation_reward(local, ref.local_quat[:, 1:], t.qd[:, 6:].reshape(B, 23, 3), ref.joint_ang_vel,
                                          t.body_pos, ref.body_pos, t.body_quat, ref.body_quat, w, self.config.reward,
                                          foot_slip=slip)
@@ -329,6 +329,7 @@ class ImitationEnv:
                 "nonfinite": bad.to(torch.float32).sum(),
                 "terminated": terminated.to(torch.float32).mean(),
                 "joint_error_m": joint_error.mean(),
+                "foot_slip_m2_s2": torch.where(bad, zero, slip).mean(),
                 **{k: torch.where(bad, zero, v).mean() for k, v in terms.items()},
             },
         }
@@ -340,7 +341,7 @@ class ImitationEnv:
         Envs that ended are reset (new random episodes) and ``obs`` is their first observation.
         ``info``: ``final_obs`` ``[B, obs_dim]`` (before resets; 0 where non-finite),
         ``nonfinite`` ``[B]`` bool, ``joint_error`` ``[B]`` mean joint position error [m],
-        ``clip``/``frame`` ``[B]`` the reference reached, and ``log`` (scalar means).
+        ``clip``/``frame`` ``[B]`` the reference reached, and ``log`` (scalar means, with ``foot_slip_m2_s2`` the mean of :meth:`foot_slip`).
 
         The step makes no host synchronisation (no ``.item()``, no data-dependent shapes).
         With ``config.cuda_graph_step`` on a CUDA device it is one CUDA graph replay
