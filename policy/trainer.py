@@ -495,6 +495,12 @@ class Trainer:
                              "from its networks (load_actor_critic)")
         if "ranks" in state:
             state = {**state, **state["ranks"][self.world.rank if self.world is not None else 0]}
+        gen = state["rng"]["generator"]
+        if gen.numel() != self.generator.get_state().numel():
+            saved = "cuda" if "cuda" in state["rng"] else "cpu"
+            raise ValueError(f"state: the checkpoint's action-noise generator was saved on a {saved} device and "
+                             f"cannot be restored on this trainer's {self.device.type} device; resume on a "
+                             f"{saved} device, or start a new run from its networks (load_actor_critic)")
         self.model.load_state_dict(state["model"])
         self.optimizer.load_state_dict(state["optimizer"])
         self.generator.set_state(state["rng"]["generator"].cpu())

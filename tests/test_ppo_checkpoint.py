@@ -106,6 +106,18 @@ def test_load_rejects_other_network_shapes(tmp_path):
         other.load(path)
 
 
+def test_load_rejects_a_generator_of_another_device_before_changing_anything(tmp_path):
+    t = Trainer(PointMassEnv(num_envs=16), SMALL, run_dir=tmp_path)
+    state = t.state_dict()
+    # a CUDA generator's state is 16 bytes (seed and offset), a CPU one's 5056
+    state["rng"] = {**state["rng"], "generator": torch.zeros(16, dtype=torch.uint8), "cuda": torch.zeros(16, dtype=torch.uint8)}
+    other = Trainer(PointMassEnv(num_envs=16), dataclasses.replace(SMALL, seed=SMALL.seed + 1), run_dir=tmp_path)
+    before = _params(other.model)
+    with pytest.raises(ValueError, match="saved on a cuda device.*this trainer's cpu device"):
+        other.load_state_dict(state)
+    assert all(torch.equal(a, b) for a, b in zip(before, _params(other.model))) and other.epoch == 0
+
+
 def test_args_validation():
     with pytest.raises(ValueError, match="minibatch_size"):
         Args(num_steps=8, minibatch_size=100).sizes(16)
