@@ -2,7 +2,8 @@
 
 Experiments (``--experiment``):
 
-- ``text``: text-to-motion on the test split: real motion, kinematic only, PhysDiff End 4 Space 1,
+- ``text``: text-to-motion on the test split: real motion, real motion after one projection (what
+  the projection alone does, no diffusion around it), kinematic only, PhysDiff End 4 Space 1,
   post-processing x1 and x3 -- FID, R-Precision, Penetrate, Float, Skate (and the part of it from
   feet touching the ground, ``PhysicsMetrics.skate_touching``), Phys-Err;
 - ``action``: action-to-motion, same rows -- Accuracy, FID, Phys-Err;
@@ -95,6 +96,24 @@ def real_row(ref: FeatureSet, idx, frames, body, sole_offset: float, keep_rotati
     return feats, physics_metrics(motions, body=body)
 
 
+def real_projected_row(sampler: PhysDiffSampler, ref: FeatureSet, idx, frames, batch: int):
+    """Features, physics metrics, success and seconds of the real test clips after one physics
+    projection each (the sampler's own hook work, :meth:`PhysDiffSampler.project_features`):
+    what the projection alone does to real motion, with no diffusion around it."""
+    from warp_physdiff.metrics.physics import PhysicsMetrics
+
+    real = [ref.features[i][:f] for i, f in zip(idx, frames)]
+    feats, pm, ok, secs = [], [], [], 0.0
+    for a in range(0, len(real), batch):
+        t = time.perf_counter()
+        motions, new, success, _ = sampler.project_features(real[a:a + batch])
+        secs += time.perf_counter() - t
+        feats += new
+        pm.append(physics_metrics(motions, body=sampler.projector.body, config=sampler.config.metrics))
+        ok.append(np.asarray(success, bool))
+    return feats, PhysicsMetrics.concatenate(pm), np.concatenate(ok), secs
+
+
 def fmt(x, d=2):
     return "-" if x is None or (isinstance(x, float) and not np.isfinite(x)) else f"{x:.{d}f}"
 
@@ -168,7 +187,7 @@ def main() -> None:
             idx, caps, contents, frames = conditions(ref, args.num, max_frames, rng, known)
             texts, acts = None, contents
         if exp in ("text", "action"):
-            schedules = [("Real motion", None), ("Kinematic only", "none"), ("PhysDiff End 4 Space 1", "end4"),
+            schedules = [("Real motion", None), ("Real motion, projected x1", "real_projected"), ("Kinematic only", "none"), ("PhysDiff End 4 Space 1", "end4"),
                          ("Post-processing x1", "post1"), ("Post-processing x3", "post3")]
         elif exp == "steps":
             schedules = [(f"{n} projection steps", f"end{n}" if n else "none") for n in map(int, args.steps_list.split(","))]
@@ -182,6 +201,8 @@ def main() -> None:
                     feats, pm = real_row(ref, idx, frames, proj.body, sampler.config.sole_offset,
                                          sampler.config.keep_rotations)
                     ok, secs = np.ones(len(feats), bool), 0.0
+                elif sched == "real_projected":
+                    feats, pm, ok, secs = real_projected_row(sampler, ref, idx, frames, args.batch)
                 else:
                     feats, pm, ok, secs = sample_row(sampler, sched, texts, acts, frames, args.batch,
                                                      args.seed + 1000 * rep)
