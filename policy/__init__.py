@@ -9,10 +9,10 @@ from .losses import gae, policy_loss, value_loss
 from .networks import ActorCritic, GaussianPolicy, ValueNetwork, gaussian_log_prob
 from .normalizer import ObsNormalizer
 from .storage import RolloutStorage
-from .trainer import Args, Sizes, TrainResult, Trainer, VecEnv, load_actor_critic, train
+from .trainer import Args, Sizes, TrainResult, Trainer, VecEnv, check_init_from, load_actor_critic, train
 
 __all__ = [
-    "Args", "Sizes", "TrainResult", "Trainer", "VecEnv", "train", "load_actor_critic",
+    "Args", "Sizes", "TrainResult", "Trainer", "VecEnv", "train", "load_actor_critic", "check_init_from",
     "ActorCritic", "GaussianPolicy", "ValueNetwork", "gaussian_log_prob", "ObsNormalizer",
     "RolloutStorage", "gae", "policy_loss", "value_loss",
     "save_checkpoint", "load_checkpoint", "latest_checkpoint",

@@ -544,6 +544,20 @@ class Trainer:
         """Resume from a checkpoint folder."""
         self.load_state_dict(load_checkpoint(folder, map_location=self.device))
 
+    def load_networks(self, folder: str | Path) -> None:
+        """Start from the networks of a PPO checkpoint folder (policy, value function and
+        observation normaliser; from any device): a fine-tune, not a resume. The optimizer, the
+        random streams, the env and the counters stay this trainer's own (epoch 0)."""
+        state = load_checkpoint(folder, map_location=self.device)
+        if state.get("kind") != "warp_physdiff.policy.ppo":
+            raise ValueError(f"init_from: {folder} is not a PPO checkpoint (kind {state.get('kind')!r})")
+        mc = state["model_config"]
+        if (mc["obs_dim"], mc["act_dim"], tuple(mc["hidden"])) != (self.model.obs_dim, self.model.act_dim, self.model.hidden):
+            raise ValueError(f"init_from: {folder} holds networks with obs_dim={mc['obs_dim']}, act_dim={mc['act_dim']}, "
+                             f"hidden={tuple(mc['hidden'])}; this trainer has {self.model.obs_dim}, "
+                             f"{self.model.act_dim}, {self.model.hidden}")
+        self.model.load_state_dict(state["model"])
+
     # ------------------------------------------------------------------------------ logging
     def _log(self, metrics: dict[str, float]) -> None:
         if self.run_dir is None or (self.world is not None and not self.world.is_main):
@@ -576,9 +590,16 @@ class TrainResult:
     """epochs done in total (including those before a resume)"""
 
 
+def check_init_from(init_from: str | Path | None) -> None:
+    """Raise a clear error unless ``init_from`` is None or an existing folder (checked before any work)."""
+    if init_from is not None and not Path(init_from).is_dir():
+        raise ValueError(f"init_from: expected a PPO checkpoint folder, got {str(init_from)!r} (no such folder)")
+
+
 def train(env: VecEnv, args: Args, run_dir: str | Path | None = None, resume: bool = False,
           progress_fn: Callable[[int, dict[str, float]], None] | None = None,
-          extra: dict | None = None, world: Distributed | None = None) -> TrainResult:
+          extra: dict | None = None, world: Distributed | None = None,
+          init_from: str | Path | None = None) -> TrainResult:
     """Train PPO on ``env`` until ``args.epochs`` epochs are done (or ``args.time_limit_s`` passes).
 
     Args:
@@ -591,14 +612,22 @@ def train(env: VecEnv, args: Args, run_dir: str | Path | None = None, resume: bo
         world: None for one process; this process's :class:`~.distributed.Distributed` when it is
             one rank of a ``torch.distributed`` job (every rank calls ``train`` alike; metrics and
             ``progress_fn`` are global on every rank; rank 0 alone writes checkpoints and logs).
+        init_from: a PPO checkpoint folder whose networks start a new run
+            (:meth:`Trainer.load_networks`: a fine-tune, e.g. with another reward). With ``resume``
+            and a checkpoint already in ``run_dir``, the run resumes from that one instead, so
+            the same command continues a fine-tune chunk after chunk.
     """
+    check_init_from(init_from)
     trainer = Trainer(env, args, run_dir, extra, world)
+    ck = None
     if resume:
         if run_dir is None:
             raise ValueError("resume: needs run_dir")
         ck = latest_checkpoint(Path(run_dir) / "checkpoints")
         if ck is not None:
             trainer.load(ck)
+    if ck is None and init_from is not None:
+        trainer.load_networks(init_from)
     result = TrainResult(trainer.model, epoch=trainer.epoch)
     start = time.perf_counter()
     main = world is None or world.is_main

@@ -230,6 +230,33 @@ def test_train_imitation_cli_env_flags(tmp_path, capsys, flags, read, value):
     assert read(cfg) == value
 
 
+def test_train_imitation_cli_fine_tunes_from_another_run(tmp_path, capsys):
+    import json
+
+    from warp_physdiff.cli import main
+    from warp_physdiff.imitation.export import load_policy
+
+    corpus = tmp_path / "corpus"
+    (corpus / "motions").mkdir(parents=True)
+    _walk(T=20).save(corpus / "motions" / "c0.npz")
+    clips = [{"id": "c0", "split": "train", "num_frames": 20, "motion": "motions/c0.npz"}]
+    (corpus / "index.json").write_text(json.dumps({"version": 1, "fps": 30, "clips": clips}))
+    common = ["--corpus", str(corpus), "--device", "cpu", "--num-envs", "4", "--num-steps", "2",
+              "--minibatch-size", "8", "--no-progress"]
+    assert main(["train-imitation", "--out", str(tmp_path / "base"), "--epochs", "2", *common]) == 0
+    base = tmp_path / "base" / "checkpoints" / "epoch_000002"
+    argv = ["train-imitation", "--out", str(tmp_path / "fine"), "--epochs", "1", "--init-from", str(base),
+            "--foot-slip-penalty", "2", "--resume", *common]
+    assert main(argv) == 0
+    assert "epochs done: 1" in capsys.readouterr().out
+    _, cfg, _ = load_policy(tmp_path / "fine" / "checkpoints" / "epoch_000001")
+    assert cfg.reward.foot_slip_penalty == 2.0
+    assert main(["train-imitation", "--out", str(tmp_path / "x"), "--epochs", "1", "--init-from", str(tmp_path / "no"),
+                 *common]) == 2
+    assert "init_from: expected a PPO checkpoint folder" in capsys.readouterr().err
+    assert not (tmp_path / "x").exists() or not any((tmp_path / "x").rglob("epoch_*"))
+
+
 def test_the_eager_step_rebinds_only_what_the_graphed_step_keeps():
     # the graphed step carries these from replay to replay; any other attribute the step rebinds
     # would be frozen at its capture-time value (the capture also raises on one)

@@ -118,6 +118,40 @@ def test_load_rejects_a_generator_of_another_device_before_changing_anything(tmp
     assert all(torch.equal(a, b) for a, b in zip(before, _params(other.model))) and other.epoch == 0
 
 
+def test_init_from_starts_a_new_run_from_the_networks_and_resume_then_wins(tmp_path):
+    base = train(PointMassEnv(num_envs=16, horizon=5, seed=1), dataclasses.replace(SMALL, epochs=2),
+                 run_dir=tmp_path / "base")
+    ck = latest_checkpoint(tmp_path / "base" / "checkpoints")
+    # exactly the checkpoint's networks (observation normaliser included), counters at 0
+    zero = Trainer(PointMassEnv(num_envs=16, horizon=5, seed=1), dataclasses.replace(SMALL, seed=7))
+    zero.load_networks(ck)
+    assert zero.epoch == 0 and zero.global_step == 0
+    for a, b in zip(_params(base.model), _params(zero.model)):
+        assert torch.equal(a, b)
+    # a fine-tune: its own epochs from 0 in its own folder, the base run untouched
+    run = tmp_path / "fine"
+    fine = train(PointMassEnv(num_envs=16, horizon=5, seed=1), dataclasses.replace(SMALL, epochs=1, seed=7),
+                 run_dir=run, init_from=ck)
+    assert fine.epoch == 1 and latest_checkpoint(run / "checkpoints").name == "epoch_000001"
+    assert any(not torch.equal(a, b) for a, b in zip(_params(base.model), _params(fine.model)))
+    # the same command with --resume continues the fine-tune, not the base checkpoint
+    more = train(PointMassEnv(num_envs=16, horizon=5, seed=1), dataclasses.replace(SMALL, epochs=2, seed=7),
+                 run_dir=run, resume=True, init_from=ck)
+    assert more.epoch == 2 and len(more.metrics) == 1
+    assert latest_checkpoint(tmp_path / "base" / "checkpoints") == ck
+
+
+def test_init_from_rejects_a_missing_folder_and_other_networks(tmp_path):
+    with pytest.raises(ValueError, match="init_from: expected a PPO checkpoint folder"):
+        train(PointMassEnv(num_envs=16), SMALL, init_from=tmp_path / "nothing")
+    path = Trainer(PointMassEnv(num_envs=16), SMALL, run_dir=tmp_path).save()
+    other = Trainer(PointMassEnv(num_envs=16), dataclasses.replace(SMALL, hidden=(16,)))
+    before = _params(other.model)
+    with pytest.raises(ValueError, match="init_from: .*hidden=\\(32, 32\\)"):
+        other.load_networks(path)
+    assert all(torch.equal(a, b) for a, b in zip(before, _params(other.model)))
+
+
 def test_args_validation():
     with pytest.raises(ValueError, match="minibatch_size"):
         Args(num_steps=8, minibatch_size=100).sizes(16)

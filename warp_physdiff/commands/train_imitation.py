@@ -19,6 +19,9 @@ def register(sub) -> None:
     p.add_argument("--num-envs", type=int, default=8192, help="parallel envs (default 8192)")
     p.add_argument("--epochs", type=int, default=d.epochs, help=f"total epochs of the run (default {d.epochs})")
     p.add_argument("--resume", action="store_true", help="continue from the latest checkpoint in --out")
+    p.add_argument("--init-from", default=None, metavar="CHECKPOINT",
+                   help="start a new run from the networks of this PPO checkpoint folder (a fine-tune, e.g. "
+                        "with --foot-slip-penalty; any device); with --resume a checkpoint in --out wins")
     p.add_argument("--split", default="train", help="corpus split (default train)")
     p.add_argument("--max-clips", type=int, default=None, help="use only the first N clips of the split")
     p.add_argument("--num-steps", type=int, default=d.num_steps, help=f"rollout length per epoch (default {d.num_steps})")
@@ -71,7 +74,7 @@ def run(a: argparse.Namespace) -> int:
                                                             cuda_graph_step=a.graph_env_step,
                                                             observation_kernel=a.observation_kernel),
                               split=a.split, max_clips=a.max_clips,
-                              resume=a.resume, world=world)
+                              resume=a.resume, world=world, init_from=a.init_from)
     finally:
         shutdown_distributed()
     if world is not None and not world.is_main:

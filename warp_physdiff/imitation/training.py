@@ -9,7 +9,7 @@ from typing import Callable
 import torch
 
 from ..body.spec import BodySpec, default_body
-from ..policy import Args, Distributed, TrainResult, train
+from ..policy import Args, Distributed, TrainResult, check_init_from, train
 from .env import ImitationEnv, ImitationEnvConfig
 from .library import MotionLibrary
 
@@ -32,12 +32,15 @@ def train_imitation(corpus: str | Path, out: str | Path, device: str = "cuda:0",
                     split: str = "train", max_clips: int | None = None, resume: bool = False,
                     body: BodySpec | None = None,
                     progress_fn: Callable[[int, dict[str, float]], None] | None = None,
-                    world: Distributed | None = None) -> TrainResult:
+                    world: Distributed | None = None,
+                    init_from: str | Path | None = None) -> TrainResult:
     """PPO on :class:`ImitationEnv` over one split of a corpus folder.
 
     Checkpoints go to ``out/checkpoints`` (each holds the env's config, so
     :class:`~warp_physdiff.imitation.projector.PhysicsProjector` can load it), TensorBoard logs
-    to ``out/tb``. With ``resume`` it continues from the latest checkpoint in ``out``.
+    to ``out/tb``. With ``resume`` it continues from the latest checkpoint in ``out``;
+    ``init_from`` (a PPO checkpoint folder) starts a new run from its networks (a fine-tune, see
+    :func:`~warp_physdiff.policy.train`).
 
     With ``world`` (this process is one rank of a ``torchrun`` job, see
     :mod:`warp_physdiff.policy.distributed`): ``num_envs`` envs run on each rank, a CUDA
@@ -45,6 +48,7 @@ def train_imitation(corpus: str | Path, out: str | Path, device: str = "cuda:0",
     ``env_id_offset + r * num_envs ...`` (distinct episode streams), ``args.minibatch_size`` is
     the global mini-batch, and rank 0 writes the checkpoints and logs in ``out``.
     """
+    check_init_from(init_from)  # before the corpus is read
     if world is not None:
         if device.startswith("cuda"):
             device = f"cuda:{world.local_rank}"
@@ -56,4 +60,5 @@ def train_imitation(corpus: str | Path, out: str | Path, device: str = "cuda:0",
     extra = {"env": env.config_dict(), "split": split, "num_clips": lib.num_clips, "num_frames": lib.num_frames}
     if world is not None:
         extra["world_size"] = world.world_size
-    return train(env, args, run_dir=out, resume=resume, progress_fn=progress_fn, extra=extra, world=world)
+    return train(env, args, run_dir=out, resume=resume, progress_fn=progress_fn, extra=extra, world=world,
+                 init_from=init_from)
