@@ -481,13 +481,7 @@ class Trainer:
 
     def load_state_dict(self, state: dict[str, Any]) -> None:
         """Restore a :meth:`state_dict` (tensors are moved to the trainer's device)."""
-        if state.get("kind") != "warp_physdiff.policy.ppo":
-            raise ValueError(f"state: expected a PPO checkpoint, got kind {state.get('kind')!r}")
-        mc = state["model_config"]
-        if (mc["obs_dim"], mc["act_dim"], tuple(mc["hidden"])) != (self.model.obs_dim, self.model.act_dim, self.model.hidden):
-            raise ValueError(f"state: checkpoint networks are obs_dim={mc['obs_dim']}, act_dim={mc['act_dim']}, "
-                             f"hidden={tuple(mc['hidden'])}; this trainer has {self.model.obs_dim}, "
-                             f"{self.model.act_dim}, {self.model.hidden}")
+        self._check_networks(state, "state")
         ws, mine_ws = int(state.get("world_size", 1)), (self.world.world_size if self.world is not None else 1)
         if ws != mine_ws:
             raise ValueError(f"state: the checkpoint was written by {ws} rank(s), this run has {mine_ws}; resume with "
@@ -549,14 +543,18 @@ class Trainer:
         observation normaliser; from any device): a fine-tune, not a resume. The optimizer, the
         random streams, the env and the counters stay this trainer's own (epoch 0)."""
         state = load_checkpoint(folder, map_location=self.device)
+        self._check_networks(state, f"init_from: {folder}")
+        self.model.load_state_dict(state["model"])
+
+    def _check_networks(self, state: dict[str, Any], what: str) -> None:
+        """Raise unless ``state`` is a PPO checkpoint with this trainer's network shapes."""
         if state.get("kind") != "warp_physdiff.policy.ppo":
-            raise ValueError(f"init_from: {folder} is not a PPO checkpoint (kind {state.get('kind')!r})")
+            raise ValueError(f"{what}: expected a PPO checkpoint, got kind {state.get('kind')!r}")
         mc = state["model_config"]
         if (mc["obs_dim"], mc["act_dim"], tuple(mc["hidden"])) != (self.model.obs_dim, self.model.act_dim, self.model.hidden):
-            raise ValueError(f"init_from: {folder} holds networks with obs_dim={mc['obs_dim']}, act_dim={mc['act_dim']}, "
+            raise ValueError(f"{what}: checkpoint networks are obs_dim={mc['obs_dim']}, act_dim={mc['act_dim']}, "
                              f"hidden={tuple(mc['hidden'])}; this trainer has {self.model.obs_dim}, "
                              f"{self.model.act_dim}, {self.model.hidden}")
-        self.model.load_state_dict(state["model"])
 
     # ------------------------------------------------------------------------------ logging
     def _log(self, metrics: dict[str, float]) -> None:
