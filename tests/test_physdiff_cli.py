@@ -23,6 +23,8 @@ from conftest import REPO
 
 RUN = REPO / "training" / "imitation"
 RUN_EPOCH = int(json.loads((RUN / "checkpoints" / "latest.json").read_text())["checkpoint"].split("_")[1])
+SHIPPED_NETWORKS = sorted((REPO / "training" / "imitation-slip" / "networks").iterdir())[-1]
+"""The networks of the shipped policy: the foot-slip fine-tune of ``RUN`` (training/imitation-slip)."""
 """The epoch of the run's latest checkpoint (the shipped policy is exported from it)."""
 
 
@@ -131,7 +133,10 @@ def test_export_policy_matches_the_checkpoint(tmp_path, capsys):
     assert PhysicsProjector(tmp_path / "pol", config=ProjectorConfig(observation_kernel=False)).env_config == cfg_c
     shipped = PhysicsProjector()
     assert shipped.policy_info["source"] == str(SHIPPED_POLICY)
-    torch.testing.assert_close(shipped.policy.act(obs), full.act(obs), rtol=0, atol=0)
+    tuned, cfg_t, info_t = load_policy(SHIPPED_NETWORKS)
+    assert shipped.env_config == dataclasses.replace(cfg_t, observation_kernel=True)
+    assert shipped.policy_info["epoch"] == info_t["epoch"] and cfg_t.reward.foot_slip_penalty > 0
+    torch.testing.assert_close(shipped.policy.act(obs), tuned.act(obs), rtol=0, atol=0)
 
 
 def test_export_policy_float16_and_bad_input(tmp_path):
