@@ -48,7 +48,10 @@ class SimConfig:
             (one launch per tree depth level with a thread per env and body, the differentiable
             path's kernels; 1.8x the fused layout's throughput at 8192 envs on one H100, see
             docs/sim.md). Same dynamics up to float32 rounding. ``Simulator(requires_grad=True)``
-            always uses "levels".
+            always uses "levels". On CUDA "levels" adds sibling bodies' articulated inertias
+            into their parent with atomic adds, whose order varies from run to run, so two runs
+            agree only to float32 rounding (about 1e-6 m after a few steps with contact); "fused"
+            is bitwise reproducible.
         joint_limits: enforce ``BodySpec.joint_range`` on every ball joint (per axis of the
             rotation vector ``log(q)``; one-sided implicit spring-damper, see docs/sim.md).
             Configs restored by :meth:`from_dict` without this key get False (they ran without).
