@@ -87,7 +87,8 @@ def compare_graphed_eager(device: str, num_envs: int = 64, steps: int = 20, seed
     """
     tdev = torch_device(device)
     lib = MotionLibrary(synthetic_motions(), device=tdev)
-    cfg = ImitationEnvConfig(seed=7, episode_frames=6, termination_distance=0.1, observation_kernel=observation_kernel)
+    cfg = ImitationEnvConfig(seed=7, episode_frames=6, termination_distance=0.1, observation_kernel=observation_kernel,
+                             cuda_graph_step=False)
     eager = ImitationEnv(lib, num_envs, cfg, device=device)
     graphed = ImitationEnv(lib, num_envs, dataclasses.replace(cfg, cuda_graph_step=True), device=device)
     probe = ImitationEnv(lib, num_envs, cfg, device=device) if teacher_forced else None

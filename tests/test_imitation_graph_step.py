@@ -205,10 +205,11 @@ def test_ppo_trains_alike_on_static_step_outputs():
 
 
 @pytest.mark.parametrize("flags, read, value", [
-    (["--graph-env-step"], lambda c: c.cuda_graph_step, True),
+    ([], lambda c: c.cuda_graph_step, True),
+    (["--no-graph-env-step"], lambda c: c.cuda_graph_step, False),
     (["--observation-kernel"], lambda c: c.observation_kernel, True),
     (["--foot-slip-penalty", "0.5"], lambda c: c.reward.foot_slip_penalty, 0.5)],
-    ids=["graph-env-step", "observation-kernel", "foot-slip-penalty"])
+    ids=["graph-env-step-default", "no-graph-env-step", "observation-kernel", "foot-slip-penalty"])
 def test_train_imitation_cli_env_flags(tmp_path, capsys, flags, read, value):
     import json
 

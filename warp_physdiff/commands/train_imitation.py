@@ -43,8 +43,9 @@ def register(sub) -> None:
     p.add_argument("--foot-slip-penalty", type=float, default=0.0,
                    help="weight of the feet's mean squared slip speed in contact in the reward "
                         "(RewardConfig.foot_slip_penalty; 0, the default, is off)")
-    p.add_argument("--graph-env-step", action="store_true",
-                   help="on CUDA, replay each env step as one CUDA graph (ImitationEnvConfig.cuda_graph_step)")
+    p.add_argument("--graph-env-step", action=argparse.BooleanOptionalAction, default=True,
+                   help="on CUDA, replay each env step as one CUDA graph (ImitationEnvConfig.cuda_graph_step; "
+                        "on by default, --no-graph-env-step for the eager step)")
     p.add_argument("--observation-kernel", action="store_true",
                    help="compute the observation in one Warp launch (ImitationEnvConfig.observation_kernel)")
     p.add_argument("--no-progress", action="store_true", help="no progress bar")

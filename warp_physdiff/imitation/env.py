@@ -90,8 +90,9 @@ class ImitationEnvConfig:
     """reward weights and scales"""
     sim: SimConfig = field(default_factory=SimConfig)
     """simulator options (substeps, contact, CUDA graph)"""
-    cuda_graph_step: bool = False
-    """on CUDA, replay all of step() as one CUDA graph (static outputs, see graph_step.py); ignored on CPU"""
+    cuda_graph_step: bool = True
+    """on CUDA, replay all of step() as one CUDA graph (static outputs: the same tensors every call,
+    overwritten by the next step; see graph_step.py and docs/graph_step.md); ignored on CPU"""
     observation_kernel: bool = False
     """compute the observation in one Warp launch (kernels/observation.py) instead of ~700 torch operators"""
 
