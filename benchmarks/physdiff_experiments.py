@@ -22,7 +22,8 @@ the test clips' captions (one drawn per clip) or content labels, lengths the cli
     # where the text extra is missing (an offline GPU machine): the captions' stored embeddings
     python benchmarks/physdiff_experiments.py --corpus CORPUS --experiment all --device cuda --stored-text-embeddings
 
-``--quick``: 32 conditions, motions of at most 2 s, steps 0,1,2,4,8 -- a small CPU run.
+``--quick``: 32 conditions, motions of at most 2 s, steps 0,1,2,4,8 -- a small CPU run (any of
+these given explicitly, e.g. ``--steps-list``, is kept).
 ``--repeats R`` samples every row R times (noise seeds ``seed + 1000 r``) and prints mean +- the
 95% half-width ``1.96 std / sqrt(R)``; ``--ik-twist heuristic`` runs the projection as it was
 before the IK kept the x0's own rotations (docs/physdiff.md, "Where the FID went").
@@ -133,7 +134,8 @@ def main() -> None:
     p.add_argument("--seed", type=int, default=0)
     p.add_argument("--plot", default="", help="PNG of the steps experiment")
     p.add_argument("--json", default="", help="write the rows as JSON too")
-    p.add_argument("--quick", action="store_true", help="32 conditions, <= 2 s, steps 0,1,2,4,8 (CPU)")
+    p.add_argument("--quick", action="store_true",
+                   help="32 conditions, <= 2 s, steps 0,1,2,4,8, batch 32 (CPU); options given explicitly win")
     p.add_argument("--repeats", type=int, default=1, help="samplings per row (mean and 95%% half-width)")
     p.add_argument("--ik-twist", default="kept", choices=["kept", "heuristic"],
                    help="IK of the projection: keep the x0's own rotations where positions leave them free, or not")
@@ -143,8 +145,10 @@ def main() -> None:
     args = p.parse_args()
     if args.repeats < 1:
         p.error("--repeats: expected at least 1")
-    if args.quick:
-        args.num, args.max_seconds, args.steps_list, args.batch = 32, 2.0, "0,1,2,4,8", 32
+    if args.quick:  # the quick values for what the command line left at its defaults
+        for name, value in (("num", 32), ("max_seconds", 2.0), ("steps_list", "0,1,2,4,8"), ("batch", 32)):
+            if getattr(args, name) == p.get_default(name):
+                setattr(args, name, value)
     torch.manual_seed(args.seed)
     stored = StoredTextEmbeddings.from_corpus(args.corpus) if args.stored_text_embeddings else None
     gen = MotionGenerator.from_checkpoint(args.weights or None, device=args.device, text_encoder=stored)
