@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import dataclasses
+
 import numpy as np
 import pytest
 import torch
@@ -192,3 +194,33 @@ def test_foot_slip_of_a_sliding_and_a_turning_body(env):
 
     env.reset_to(torch.zeros(B, dtype=torch.long), torch.tensor([0, 5, 10, 15, 20, 25]))  # lifted clear
     assert (env.foot_slip() == 0).all()
+
+
+def test_horizontal_wrench_limit_bounds_only_the_horizontal_force():
+    """The applied world force: horizontal components (heading frame) scaled by
+    ``wrench_horizontal_force_limit``, the vertical one and the torques by their own bounds."""
+    lib = MotionLibrary([_walk(), _still()])
+    cfg = ImitationEnvConfig(seed=3, wrench_horizontal_force_limit=50.0)
+    env = ImitationEnv(lib, num_envs=2, config=cfg)
+    env.reset()
+    a = torch.zeros(2, ACT_DIM)
+    a[:, 69:75] = torch.tensor([2.0, -0.5, 0.5, 1.0, 1.0, -1.0])  # the first component is clipped to 1
+    w = env.apply_action(a)
+    assert torch.allclose(w[0], torch.tensor([1.0, -0.5, 0.5, 1.0, 1.0, -1.0]))
+    f = env._ctrl.root_wrench[:, :3]
+    # the heading rotation is about Z: the horizontal norm and the vertical component are kept
+    assert torch.allclose(f[:, :2].norm(dim=-1), torch.full((2,), 50.0 * np.hypot(1.0, 0.5)), atol=1e-3)
+    assert torch.allclose(f[:, 2], torch.full((2,), 0.5 * cfg.wrench_force_limit))
+    assert torch.allclose(env._ctrl.root_wrench[:, 3:].norm(dim=-1), torch.full((2,), cfg.wrench_torque_limit * 3 ** 0.5))
+    # unset, the horizontal bound is wrench_force_limit
+    env0 = ImitationEnv(lib, num_envs=2, config=ImitationEnvConfig(seed=3))
+    env0.reset()
+    env0.apply_action(a)
+    assert torch.allclose(env0._ctrl.root_wrench[:, :2].norm(dim=-1), torch.full((2,), 300.0 * np.hypot(1.0, 0.5)), atol=1e-2)
+    for bad in (-1.0, "50", True):
+        with pytest.raises(ValueError, match="wrench_horizontal_force_limit"):
+            ImitationEnvConfig(wrench_horizontal_force_limit=bad)
+    # saved configs without the field load with it unset
+    d = dataclasses.asdict(ImitationEnvConfig())
+    del d["wrench_horizontal_force_limit"]
+    assert ImitationEnvConfig.from_dict(d).wrench_horizontal_force_limit is None

@@ -113,8 +113,12 @@ def test_two_ranks_on_the_warp_imitation_env_match_one_process(two_ranks):
     for k, v in one["params"].items():
         err = (two["params"][k].double() - v.double()).abs().max().item()
         assert err <= 1e-3 * v.abs().max().item() + 1e-9, (k, err)
-    for k in ("charts/mean_reward", "losses/policy_loss", "losses/value_loss", "env/joint_error_m"):
+    for k in ("charts/mean_reward", "losses/value_loss", "env/joint_error_m"):
         assert two["metrics"][0][k] == pytest.approx(one["metrics"][0][k], rel=1e-5, abs=1e-7), k
+    # the policy loss is a mean of terms of order 1 (normalised advantages) that nearly cancel
+    # (~3e-4): float32 contact dynamics that differ in the last bits move it by ~3e-7 between
+    # machines, so it is compared against the scale of its terms, not its own
+    assert two["metrics"][0]["losses/policy_loss"] == pytest.approx(one["metrics"][0]["losses/policy_loss"], abs=1e-5)
 
 
 def test_distributed_checks_its_fields():

@@ -27,7 +27,8 @@ Action (``act_dim = 75``)
   applied as offsets on the next reference frame's local rotations,
   ``target_j = r_ref_j(t+1) exp(a_j)`` (in the child frame): the PD targets;
 * ``action[:, 69:75]``: the residual root wrench, clipped to [-1, 1] and scaled by
-  ``wrench_force_limit`` [N] (3 force components) and ``wrench_torque_limit`` [N m] (3 torque
+  ``wrench_force_limit`` [N] (3 force components; the two horizontal ones by
+  ``wrench_horizontal_force_limit`` when it is set) and ``wrench_torque_limit`` [N m] (3 torque
   components), given in the root's heading frame and rotated to the world for the simulator.
 
 Reward: :func:`warp_physdiff.imitation.reward.imitation_reward` against the reference frame the
@@ -78,6 +79,9 @@ class ImitationEnvConfig:
     """bound of each residual root force component [N] (ours)"""
     wrench_torque_limit: float = 100.0
     """bound of each residual root torque component [N m] (ours)"""
+    wrench_horizontal_force_limit: float | None = None
+    """bound of the two horizontal residual force components (x, y of the heading frame, Z up) [N];
+    None: ``wrench_force_limit`` (ours; a smaller bound leaves the horizontal push to the feet)"""
     termination_distance: float = 0.5
     """terminate when the mean joint position error exceeds this [m]"""
     init_clearance: float = 0.005
@@ -126,6 +130,10 @@ class ImitationEnvConfig:
         for name in ("wrench_force_limit", "wrench_torque_limit", "init_clearance"):
             if not getattr(self, name) >= 0:
                 raise ValueError(f"ImitationEnvConfig.{name}: expected a non-negative number, got {getattr(self, name)!r}")
+        h = self.wrench_horizontal_force_limit
+        if h is not None and not (isinstance(h, (int, float)) and not isinstance(h, bool) and h >= 0):
+            raise ValueError("ImitationEnvConfig.wrench_horizontal_force_limit: expected None or a non-negative "
+                             f"force [N], got {h!r}")
 
 
 class ImitationEnv:
@@ -178,7 +186,8 @@ class ImitationEnv:
         smpl_of_body = torch.as_tensor(skeleton.DFS_TO_SMPL, device=dev)[self._point_body]
         feet = torch.as_tensor(skeleton.LEFT_FOOT_JOINTS + skeleton.RIGHT_FOOT_JOINTS, device=dev)
         self._foot_points = torch.nonzero(torch.isin(smpl_of_body, feet)).flatten()
-        wl = [config.wrench_force_limit] * 3 + [config.wrench_torque_limit] * 3
+        fh = config.wrench_force_limit if config.wrench_horizontal_force_limit is None else config.wrench_horizontal_force_limit
+        wl = [fh, fh, config.wrench_force_limit] + [config.wrench_torque_limit] * 3
         self._wrench_limit = torch.tensor(wl, device=dev, dtype=torch.float32)
         # the graphed step (CUDA only; on CPU the option is ignored and step() runs eagerly)
         self._graphed = GraphedStep(self) if config.cuda_graph_step and dev.type == "cuda" else None
