@@ -42,7 +42,7 @@ import torch
 from warp_physdiff.imitation.export import SHIPPED_POLICY
 from warp_physdiff.imitation.projector import PhysicsProjector, ProjectorConfig
 from warp_physdiff.metrics import quality
-from warp_physdiff.metrics.data import FeatureSet, load_corpus_features
+from warp_physdiff.metrics.data import FeatureSet, load_corpus_features, load_normalization, normalization_difference
 from warp_physdiff.metrics.evaluation import ProtocolConfig, action_to_motion_scores, text_to_motion_scores
 from warp_physdiff.metrics.evaluator import Evaluator
 from warp_physdiff.metrics.physics import physics_metrics
@@ -159,6 +159,18 @@ def main() -> None:
     if stored is not None:
         ev.text_embed = stored.encode
     ref = load_corpus_features(args.corpus, "test")
+    # the evaluator must have been trained on this corpus's features (raises otherwise); the
+    # denoiser is compared too: trained on features of another build, its samples are scored
+    # against references of another definition and FID / R-Precision mix the two
+    corpus_mean, corpus_std = load_normalization(args.corpus)
+    ev.check_normalization(corpus_mean, corpus_std)
+    worst, d_mean, d_std, group = normalization_difference(gen.bundle.mean, gen.bundle.std, corpus_mean, corpus_std)
+    stats_line = (f"denoiser vs corpus feature statistics: largest difference at feature {worst} ({group}), "
+                  f"mean {d_mean:.3g} std, std {d_std:.3g}")
+    if max(d_mean, d_std) > 1e-3:
+        stats_line = ("WARNING: the denoiser was trained on features with other statistics than this corpus's "
+                      f"(feature {worst}, {group}: mean off by {d_mean:.3g} corpus std, std by {d_std:.3g}); "
+                      "FID and R-Precision compare its samples with references of another feature build")
     proto = ProtocolConfig(repeats=1, batch_size=32 if args.num >= 32 else max(2, args.num))
     rng = np.random.default_rng(args.seed)
     max_frames = int(min(gen.max_frames, round(args.max_seconds * gen.fps)))
@@ -166,7 +178,8 @@ def main() -> None:
     header = (f"weights: {args.weights or 'shipped'}; policy epoch {proj.policy_info.get('epoch', '?')}; "
               f"{args.num} test conditions, <= {max_frames / gen.fps:g} s; 50 steps; device {args.device}; "
               f"IK twist {args.ik_twist}; {args.repeats} repetition(s)")
-    print(header + "\n")
+    print(header)
+    print(stats_line + "\n")
     out_rows: dict[str, list] = {}
 
     def text_scores(feats, caps, rep=0):
@@ -265,7 +278,7 @@ def main() -> None:
             fig.savefig(args.plot, dpi=90)
             print(f"plot: {args.plot}")
     if args.json:
-        Path(args.json).write_text(json.dumps({"header": header, "rows": out_rows}, indent=1))
+        Path(args.json).write_text(json.dumps({"header": header, "feature_statistics": stats_line, "rows": out_rows}, indent=1))
 
 
 if __name__ == "__main__":

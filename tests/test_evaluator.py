@@ -303,7 +303,7 @@ def test_evaluator_refuses_features_it_was_not_trained_on(trained, tmp_path, spl
     trained.check_normalization(trained.mean, trained.std)
     shifted = trained.mean.copy()
     shifted[7] += 0.01 * trained.std[7]
-    with pytest.raises(ValueError, match="feature 7: mean off by 0.01 std.*retrain"):
+    with pytest.raises(ValueError, match="feature 7, ric: mean off by 0.01 std.*retrain"):
         trained.check_normalization(shifted, trained.std)
     from warp_physdiff.cli import main
 
@@ -331,3 +331,23 @@ def test_feature_set_from_a_sampler_batch(splits, trained):
         FeatureSet.from_generated(x, np.zeros(n, int))
     with pytest.raises(ValueError, match="captions: expected 40 entries"):
         FeatureSet.from_generated(x, None, ["a"])
+
+
+def test_normalization_difference_names_the_entry_and_its_group():
+    from warp_physdiff.metrics.data import normalization_difference
+    from warp_physdiff.motion.humanml3d import FEATURE_SLICES
+
+    rng = np.random.default_rng(0)
+    mean, std = rng.normal(size=263), rng.uniform(0.5, 2.0, 263)
+    assert normalization_difference(mean, std, mean, std)[1:3] == (0.0, 0.0)
+    m2, s2 = mean.copy(), std.copy()
+    i_rot = FEATURE_SLICES["rot6d"].start + 5
+    m2[i_rot] += 0.3 * std[i_rot]
+    s2[3] *= 1.1  # root height std 10% larger
+    assert normalization_difference(m2, s2, mean, std) == (i_rot, pytest.approx(0.3), 0.0, "rot6d")
+    i, dm, ds, g = normalization_difference(mean, s2, mean, std)
+    assert (i, g) == (3, "root_height") and dm == 0.0 and ds == pytest.approx(0.1)
+    with pytest.raises(ValueError, match=r"ref_std: expected shape \(263,\)"):
+        normalization_difference(mean, std, mean, std[:5])
+    with pytest.raises(ValueError, match="ref_std: expected positive"):
+        normalization_difference(mean, std, mean, np.zeros(263))

@@ -21,8 +21,8 @@ from pathlib import Path
 
 import numpy as np
 
-__all__ = ["FEATURE_DIM", "FeatureSet", "caption_groups", "load_corpus_features", "load_normalization", "crop_windows",
-           "distinct_group_order"]
+__all__ = ["FEATURE_DIM", "FeatureSet", "caption_groups", "load_corpus_features", "load_normalization",
+           "normalization_difference", "crop_windows", "distinct_group_order"]
 
 FEATURE_DIM = 263
 """Size of one HumanML3D feature frame."""
@@ -202,6 +202,33 @@ def load_normalization(corpus_dir) -> tuple[np.ndarray, np.ndarray]:
     if np.any(out[1] <= 0):
         raise ValueError(f"{d / 'std.npy'}: expected positive entries")
     return out[0], out[1]
+
+
+def normalization_difference(mean, std, ref_mean, ref_std) -> tuple[int, float, float, str]:
+    """Where the feature statistics ``mean``/``std`` differ most from ``ref_mean``/``ref_std``.
+
+    All four are (263,). Differences are in units of ``ref_std``: the mean shift
+    ``|mean - ref_mean| / ref_std`` and the std change ``|std - ref_std| / ref_std``.
+
+    Returns:
+        ``(index, mean shift, std change, group)`` of the entry with the largest of the two;
+        ``group`` names its part of the feature frame (``humanml3d.FEATURE_SLICES``: ``ric``,
+        ``rot6d``, ...). Features of one definition made from the same clips give ~0 (float32
+        rounding); a network trained on features with other statistics sees shifted inputs.
+    """
+    from ..motion.humanml3d import FEATURE_SLICES
+
+    arrs = [np.asarray(a, dtype=np.float64).reshape(-1) for a in (mean, std, ref_mean, ref_std)]
+    for name, a in zip(("mean", "std", "ref_mean", "ref_std"), arrs):
+        if a.shape != (FEATURE_DIM,):
+            raise ValueError(f"{name}: expected shape ({FEATURE_DIM},), got {a.shape}")
+    if np.any(arrs[3] <= 0):
+        raise ValueError("ref_std: expected positive entries")
+    d_mean = np.abs(arrs[0] - arrs[2]) / arrs[3]
+    d_std = np.abs(arrs[1] - arrs[3]) / arrs[3]
+    worst = int(np.argmax(np.maximum(d_mean, d_std)))
+    group = next(k for k, sl in FEATURE_SLICES.items() if sl.start <= worst < sl.stop)
+    return worst, float(d_mean[worst]), float(d_std[worst]), group
 
 
 def crop_windows(features: list[np.ndarray], max_frames: int, unit: int,

@@ -30,7 +30,7 @@ import torch
 from torch import nn
 from torch.nn.utils.rnn import pack_padded_sequence
 
-from .data import FEATURE_DIM, FeatureSet, crop_windows, load_corpus_features, load_normalization
+from .data import FEATURE_DIM, FeatureSet, crop_windows, load_corpus_features, load_normalization, normalization_difference
 from .text_embedding import SENTENCE_DIM, sentence_embeddings
 
 __all__ = [
@@ -318,13 +318,11 @@ class Evaluator:
         std = np.asarray(std, dtype=np.float64).reshape(-1)
         if mean.shape != self.mean.shape or std.shape != self.std.shape:
             raise ValueError(f"mean, std: expected shape {self.mean.shape}, got {mean.shape}, {std.shape}")
-        d_mean = np.abs(mean - self.mean) / self.std
-        d_std = np.abs(std - self.std) / self.std
-        worst = int(np.argmax(np.maximum(d_mean, d_std)))
-        if max(d_mean[worst], d_std[worst]) > tol:
+        worst, d_mean, d_std, group = normalization_difference(mean, std, self.mean, self.std)
+        if max(d_mean, d_std) > tol:
             raise ValueError(
-                f"mean, std: the corpus's feature statistics differ from the evaluator's (feature {worst}: "
-                f"mean off by {d_mean[worst]:.3g} std, std by {d_std[worst]:.3g}); the evaluator was trained "
+                f"mean, std: the corpus's feature statistics differ from the evaluator's (feature {worst}, "
+                f"{group}: mean off by {d_mean:.3g} std, std by {d_std:.3g}); the evaluator was trained "
                 "on other features: retrain it with `warp-physdiff train-evaluator --corpus DIR`")
 
     # ------------------------------------------------------------------------------ files
