@@ -256,3 +256,29 @@ def test_shipped_weights():
     assert gen.bundle.text_model == "sentence-transformers/all-MiniLM-L6-v2"
     out = gen.generate([20], actions=[gen.bundle.actions[0]], num_inference_steps=3, progress=False)[0]
     assert out.shape == (20, 263) and np.isfinite(out).all()
+
+
+def test_init_from_starts_a_new_run_from_other_weights(tmp_path):
+    root = write_corpus(tmp_path / "c", frames=(40, 60))
+    first = train_denoiser(_cfg(root, tmp_path / "a", steps=10))
+    exported = export_weights(first.checkpoint, tmp_path / "a.pt", dtype="float32")
+    ema = read_checkpoint(first.checkpoint)["ema"]
+    # one step at learning rate 0: the new run's weights are the given checkpoint's EMA, from the
+    # exported file or ckpt.pt
+    for src in (exported, first.checkpoint):
+        out = tmp_path / f"b_{src.stem}"
+        res = train_denoiser(_cfg(root, out, steps=1, lr=0.0, init_from=str(src)))
+        data = read_checkpoint(res.checkpoint)
+        assert data["step"] == 1
+        for k, v in ema.items():
+            torch.testing.assert_close(data["model"][k], v)
+    res = train_denoiser(_cfg(root, tmp_path / "c_run", steps=5, init_from=str(exported)))
+    assert res.step == 5 and res.steps_this_run == 5
+    # a resumed run ignores init_from; another architecture is refused with the field named
+    assert train_denoiser(_cfg(root, tmp_path / "c_run", steps=7, init_from=str(exported))).steps_this_run == 2
+    with pytest.raises(ValueError, match="layers"):
+        train_denoiser(_cfg(root, tmp_path / "d", steps=1, init_from=str(exported), denoiser=DenoiserConfig(
+            max_frames=40, width=64, layers=3, heads=2, ff_width=128)))
+    torch.save({"policy": {}}, tmp_path / "policy.pt")
+    with pytest.raises(ValueError, match="not a diffusion denoiser checkpoint"):
+        train_denoiser(_cfg(root, tmp_path / "e", steps=1, init_from=str(tmp_path / "policy.pt")))

@@ -39,6 +39,9 @@ def register(sub) -> None:
     p.add_argument("--ff-width", type=int, default=1024, help="feed-forward width")
     p.add_argument("--seed", type=int, default=0, help="seed")
     p.add_argument("--no-progress", action="store_true", help="no tqdm bar; a line per validation instead")
+    p.add_argument("--init-from", default="", metavar="CHECKPOINT",
+                   help="start a new run from this denoiser's weights (ckpt.pt or exported .pt; same "
+                        "architecture and action labels), e.g. a fine-tune on a corpus built with newer feature code")
     p.add_argument("--no-resume", action="store_true", help="start afresh even if OUT/ckpt.pt exists")
     p.add_argument("--export", default="", help="after training, write the sampling-only weights file here")
     p.add_argument("--export-dtype", default="float16", choices=["float16", "float32"], help="weights' storage")
@@ -55,7 +58,7 @@ def run(args: argparse.Namespace) -> int:
         warmup_steps=args.warmup_steps, ema_decay=args.ema_decay, cpu_threads=args.threads, max_minutes=args.max_minutes, ckpt_every=args.ckpt_every,
         val_every=args.val_every, device=args.device, amp=not args.no_amp, compile=args.compile,
         compile_mode=args.compile_mode, pack_tokens=args.pack_tokens,
-        use_text=not args.no_text, use_actions=not args.no_actions, seed=args.seed, resume=not args.no_resume,
+        use_text=not args.no_text, use_actions=not args.no_actions, seed=args.seed, resume=not args.no_resume, init_from=args.init_from,
         progress=not args.no_progress,
         denoiser=DenoiserConfig(layers=args.layers, width=args.width, heads=args.heads, ff_width=args.ff_width),
     )

@@ -89,6 +89,11 @@ class TrainConfig:
     """Seed of weights and batches."""
     resume: bool = True
     """Continue from ``OUT/ckpt.pt`` when it exists."""
+    init_from: str = ""
+    """A denoiser checkpoint (``ckpt.pt`` or exported weights) whose weights (its EMA) start a new
+    run, e.g. a fine-tune on features of another corpus build: the architecture and action labels
+    must match; optimizer, step count and feature statistics are this run's. Ignored when the run
+    resumes from ``OUT/ckpt.pt``. "" = random initial weights."""
     progress: bool = True
     """Show a tqdm bar."""
     denoiser: DenoiserConfig = field(default_factory=DenoiserConfig)
@@ -362,6 +367,15 @@ def train_denoiser(cfg: TrainConfig) -> TrainResult:
         _set_optimizer_path(opt, fused=device.type == "cuda")
         step = int(data["step"])
         gen.manual_seed(cfg.seed + step)
+    elif cfg.init_from:
+        data = read_checkpoint(cfg.init_from, map_location=device)
+        if "denoiser" not in data or "model" not in data:
+            raise ValueError(f"init_from: {cfg.init_from} is not a diffusion denoiser checkpoint")
+        check_architecture(data["denoiser"], arch, str(cfg.init_from))
+        if list(data.get("actions", [])) != (train.action_names if cfg.use_actions else []):
+            raise ValueError(f"init_from: {cfg.init_from} was trained on other action labels than this corpus")
+        model.load_state_dict(data.get("ema", data["model"]))
+        ema.load_state_dict(model.state_dict())
     (out / "config.json").write_text(json.dumps(asdict(cfg) | {"denoiser": arch.to_dict()}, indent=1))
 
     def payload():
