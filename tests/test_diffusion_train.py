@@ -282,3 +282,49 @@ def test_init_from_starts_a_new_run_from_other_weights(tmp_path):
     torch.save({"policy": {}}, tmp_path / "policy.pt")
     with pytest.raises(ValueError, match="not a diffusion denoiser checkpoint"):
         train_denoiser(_cfg(root, tmp_path / "e", steps=1, init_from=str(tmp_path / "policy.pt")))
+
+
+def test_validation_batch_and_the_val_benchmark(tmp_path):
+    import sys
+    from pathlib import Path
+
+    sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "benchmarks"))
+    try:
+        import diffusion_val
+    finally:
+        sys.path.pop(0)
+
+    from warp_physdiff.diffusion.scheduler import DiffusionScheduler
+    from warp_physdiff.diffusion.train import validation_batch
+
+    root = write_corpus(tmp_path / "c", frames=(40, 60))
+    res = train_denoiser(_cfg(root, tmp_path / "run", steps=10, val_every=10))
+    logged = [json.loads(line) for line in (tmp_path / "run" / "log.jsonl").read_text().splitlines()]
+    val_logged = [r["value"] for r in logged if r["tag"] == "losses/val_mse_ema"][-1]
+    exported = export_weights(res.checkpoint, tmp_path / "w.pt", dtype="float32")
+    # the benchmark's fixed batch is the training run's (16 windows, seed 12345, CPU): the same number
+    row = diffusion_val.score(str(exported), str(root), windows=16, seeds=[12345])
+    assert row["own"] == pytest.approx(val_logged, rel=1e-5)
+    # the model's statistics are this corpus's: its own units are the corpus's, and so is the
+    # corpus-statistics score; the parts' errors average to the whole by their widths
+    assert row["corpus"] == pytest.approx(row["own"], rel=1e-5)
+    assert diffusion_val.score(str(exported), str(root), 16, [12345], stats="corpus")["own"] == pytest.approx(row["own"], rel=1e-5)
+    from warp_physdiff.motion.humanml3d import FEATURE_SLICES
+
+    widths = {k: sl.stop - sl.start for k, sl in FEATURE_SLICES.items()}
+    assert sum(row[f"corpus_{k}"] * w for k, w in widths.items()) / sum(widths.values()) == pytest.approx(row["corpus"], rel=1e-5)
+    # the same seed draws the same windows and noise whatever the normalisation
+    val = load_corpus(root, "val")
+    a = validation_batch(WindowBatcher(val, 40), 8, 1000, seed=3)
+    val.mean, val.std = val.mean + 1.0, val.std * 2.0
+    b = validation_batch(WindowBatcher(val, 40), 8, 1000, seed=3)
+    torch.testing.assert_close(a[1], b[1])
+    torch.testing.assert_close(a[4], b[4])
+    torch.testing.assert_close(a[3], b[3])
+    m = a[1][..., None]
+    ref_mean, ref_std = val.mean - 1.0, val.std / 2.0
+    feat_a = a[0] * torch.from_numpy(ref_std) + torch.from_numpy(ref_mean)
+    feat_b = b[0] * torch.from_numpy(val.std) + torch.from_numpy(val.mean)
+    torch.testing.assert_close(feat_a * m, feat_b * m, atol=1e-4, rtol=1e-4)
+    with pytest.raises(ValueError, match="stats"):
+        diffusion_val.score(str(exported), str(root), 16, [12345], stats="pack")

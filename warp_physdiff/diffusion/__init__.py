@@ -13,7 +13,8 @@ from .pipeline import MotionGenerator
 from .sampler import X0Hook, sample_loop
 from .scheduler import DiffusionScheduler, SchedulerConfig, SchedulerOutput
 from .text_encoder import TEXT_DIM, TEXT_MODEL_NAME, TextEncoder, check_texts
-from .train import TrainConfig, TrainResult, make_optimizer, make_train_step, train_denoiser
+from .train import (TrainConfig, TrainResult, make_optimizer, make_train_step, train_denoiser, validation_batch,
+                    validation_mse, validation_prediction)
 
 __all__ = [
     "Condition", "DenoiserConfig", "MotionDenoiser", "PackedLayout", "lengths_to_mask",
@@ -24,4 +25,5 @@ __all__ = [
     "FeatureCorpus", "load_corpus", "embed_captions", "WindowBatcher", "synthetic_corpus",
     "DenoiserBundle", "load_denoiser", "export_weights",
     "TrainConfig", "TrainResult", "train_denoiser", "make_optimizer", "make_train_step",
+    "validation_batch", "validation_prediction", "validation_mse",
 ]

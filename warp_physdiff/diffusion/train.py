@@ -30,7 +30,8 @@ from .data import WindowBatcher, load_corpus
 from .denoiser import DenoiserConfig, MotionDenoiser
 from .scheduler import DiffusionScheduler, SchedulerConfig
 
-__all__ = ["TrainConfig", "TrainResult", "train_denoiser", "make_optimizer", "make_train_step"]
+__all__ = ["TrainConfig", "TrainResult", "train_denoiser", "make_optimizer", "make_train_step",
+           "validation_batch", "validation_prediction", "validation_mse"]
 
 
 @dataclass
@@ -298,6 +299,41 @@ def masked_mse(pred: torch.Tensor, target: torch.Tensor, mask: torch.Tensor) -> 
     return ((pred.float() - target.float()) ** 2 * m).sum() / (m.sum() * pred.shape[-1]).clamp_min(1.0)
 
 
+def validation_batch(batcher: WindowBatcher, num_windows: int, num_train_timesteps: int, seed: int = 12345):
+    """The fixed validation batch of a run: windows, timesteps and noise from one seeded generator.
+
+    Args:
+        batcher: the val split's batcher (its normalisation is the one the model expects).
+        num_windows: windows in the batch (training uses ``min(batch_size, 256)``).
+        num_train_timesteps: timesteps of the schedule; the batch's are spread evenly over
+            ``0 .. num_train_timesteps - 1``.
+        seed: seed of the generator on the batcher's device (the same seed draws the same windows
+            and noise on the same device type, whatever the normalisation).
+
+    Returns:
+        ``(x0, mask, cond, t, noise)``: x0 and noise (B, max_frames, D), mask (B, max_frames),
+        the :class:`Condition` and t (B,) int64.
+    """
+    gen = torch.Generator(device=batcher.device).manual_seed(seed)
+    x0, mask, cond = batcher.sample(num_windows, gen)
+    t = torch.linspace(0, num_train_timesteps - 1, x0.shape[0], device=batcher.device).long()
+    noise = torch.randn(x0.shape, generator=gen, device=batcher.device)
+    return x0, mask, cond, t, noise
+
+
+def validation_prediction(model: torch.nn.Module, scheduler: DiffusionScheduler, batch, amp: bool = False) -> torch.Tensor:
+    """The model's x0 prediction (B, max_frames, D) on a :func:`validation_batch` (no guidance)."""
+    x0, mask, cond, t, noise = batch
+    with torch.no_grad(), torch.autocast(x0.device.type, torch.bfloat16, enabled=amp):
+        return model(scheduler.add_noise(x0, noise, t), t, cond, mask).float()
+
+
+def validation_mse(model: torch.nn.Module, scheduler: DiffusionScheduler, batch, amp: bool = False) -> float:
+    """Masked x0 MSE of ``model`` on a :func:`validation_batch`, in the batch's normalised units."""
+    x0, mask = batch[0], batch[1]
+    return float(masked_mse(validation_prediction(model, scheduler, batch, amp), x0, mask))
+
+
 class _StopOnSignal:
     """SIGTERM or SIGINT ends training after the current step (checkpointed, then exported by the
     command) instead of killing it: a scheduler's preemption or Ctrl-C loses no steps. Installed
@@ -390,14 +426,10 @@ def train_denoiser(cfg: TrainConfig) -> TrainResult:
     use_amp = cfg.amp and device.type == "cuda"
     writer = _ScalarLog(out)
     if val is not None:
-        vgen = torch.Generator(device=device).manual_seed(12345)
-        vx0, vmask, vcond = val_batcher.sample(min(cfg.batch_size, 256), vgen)
-        vt = torch.linspace(0, scheduler.num_train_timesteps - 1, vx0.shape[0], device=device).long()
-        vnoise = torch.randn(vx0.shape, generator=vgen, device=device)
+        vbatch = validation_batch(val_batcher, min(cfg.batch_size, 256), scheduler.num_train_timesteps)
 
     def val_loss() -> float:
-        with torch.no_grad(), torch.autocast(device.type, torch.bfloat16, enabled=use_amp):
-            return float(masked_mse(ema(scheduler.add_noise(vx0, vnoise, vt), vt, vcond, vmask), vx0, vmask))
+        return validation_mse(ema, scheduler, vbatch, amp=use_amp)
 
     print(f"denoiser: {model.num_parameters() / 1e6:.2f} M parameters, {arch.layers} layers, width {arch.width}; "
           f"{batcher.num_clips} train clips, {train.num_frames} frames; device {device}; from step {step}")
