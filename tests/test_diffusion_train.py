@@ -256,6 +256,16 @@ def test_shipped_weights():
     assert gen.bundle.text_model == "sentence-transformers/all-MiniLM-L6-v2"
     out = gen.generate([20], actions=[gen.bundle.actions[0]], num_inference_steps=3, progress=False)[0]
     assert out.shape == (20, 263) and np.isfinite(out).all()
+    # the denoiser and the evaluator were trained on features of one build: their normalisations
+    # agree (a denoiser of an older feature build would make every FID against a corpus built now
+    # meaningless)
+    from warp_physdiff.metrics.evaluator import Evaluator
+
+    try:
+        ev = Evaluator.load()
+    except FileNotFoundError:
+        return
+    ev.check_normalization(gen.bundle.mean, gen.bundle.std)
 
 
 def test_init_from_starts_a_new_run_from_other_weights(tmp_path):
@@ -328,3 +338,11 @@ def test_validation_batch_and_the_val_benchmark(tmp_path):
     torch.testing.assert_close(feat_a * m, feat_b * m, atol=1e-4, rtol=1e-4)
     with pytest.raises(ValueError, match="stats"):
         diffusion_val.score(str(exported), str(root), 16, [12345], stats="pack")
+
+
+def test_val_lines_before_the_first_log_step_show_a_train_mse(tmp_path, capsys):
+    root = write_corpus(tmp_path / "c", frames=(40, 60))
+    train_denoiser(_cfg(root, tmp_path / "run", steps=4, val_every=2, log_every=50))
+    lines = [ln for ln in capsys.readouterr().out.splitlines() if ln.startswith("step 2:")]
+    assert len(lines) == 1 and "train mse nan" not in lines[0]
+    assert float(lines[0].split("train mse ")[1].split(",")[0]) > 0

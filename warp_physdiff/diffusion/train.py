@@ -466,7 +466,9 @@ def train_denoiser(cfg: TrainConfig) -> TrainResult:
                 writer.add_scalar("losses/val_mse_ema", last_val, step)
                 if not cfg.progress:
                     rate = (step - start_step) / (time.time() - t0)
-                    print(f"step {step}: train mse {last_loss:.4f}, val mse (EMA) {last_val:.4f}, "
+                    # before the first log step, the mean of the steps so far rather than nan
+                    shown = float(running) / n_running if math.isnan(last_loss) and n_running else last_loss
+                    print(f"step {step}: train mse {shown:.4f}, val mse (EMA) {last_val:.4f}, "
                           f"lr {lr:.2e}, {rate:.1f} steps/s", flush=True)
             if step % cfg.ckpt_every == 0:
                 save_checkpoint(ckpt_path, payload())
