@@ -53,8 +53,10 @@ def test_shapes_dtypes_and_truncation_flags(env):
     assert obs.shape == (6, 790) and r.shape == (6,) and r.dtype == torch.float32
     assert term.dtype == torch.bool and trunc.dtype == torch.bool and info["final_obs"].shape == (6, 790)
     assert torch.isfinite(obs).all() and torch.isfinite(r).all()
-    assert set(info["log"]) >= {"nonfinite", "terminated", "joint_error_m", "r_pose", "wrench_penalty", "foot_slip_m2_s2"}
+    assert set(info["log"]) >= {"nonfinite", "terminated", "joint_error_m", "r_pose", "wrench_penalty", "foot_slip_m2_s2",
+                                "foot_skate_m_s"}
     assert info["log"]["foot_slip_m2_s2"] >= 0 and "foot_slip_penalty" not in info["log"]  # logged, not in the reward
+    assert info["log"]["foot_skate_m_s"] >= 0 and "foot_skate_penalty" not in info["log"]
     with pytest.raises(ValueError, match=r"action: expected shape \[6, 75\]"):
         env.step(torch.zeros(6, 74))
 
@@ -194,6 +196,57 @@ def test_foot_slip_of_a_sliding_and_a_turning_body(env):
 
     env.reset_to(torch.zeros(B, dtype=torch.long), torch.tensor([0, 5, 10, 15, 20, 25]))  # lifted clear
     assert (env.foot_slip() == 0).all()
+
+
+def test_foot_skate_matches_the_skate_metrics_contact_rule_and_speeds(env):
+    """ImitationEnv.foot_skate against an independent computation: which foot bodies are within
+    2 cm comes from the metric's own geometry (warp_physdiff.metrics.foot_contacts on the same
+    joints and orientations); a translating body's foot joints move at its velocity; in a yaw turn
+    about the root each foot joint moves at wz * its horizontal distance from the root; lifted
+    clear (reset lift 5 mm, then raised 3 cm more) no foot counts and the result is 0."""
+    from scipy.spatial.transform import Rotation
+
+    from warp_physdiff.body import skeleton
+    from warp_physdiff.metrics.physics import foot_contacts
+
+    B = env.num_envs
+    everyone = torch.ones(B, dtype=torch.bool)
+    env.reset_to(torch.zeros(B, dtype=torch.long), torch.tensor([0, 5, 10, 15, 20, 25]), lift=False)
+    q = env.state.torch().q.clone()
+    q[:, 2] += torch.tensor([0.0, 0.01, 0.015, 0.02, 0.025, 0.03])  # some feet in the 2 cm band, some above it
+    wz = 1.5
+    qd = torch.zeros_like(env.state.torch().qd)
+    env._write_state(env.state, everyone, q, qd)
+    t = env.state.torch()
+    root_R = Rotation.from_quat(t.body_quat[:, 0].numpy()[:, [1, 2, 3, 0]])
+    qd[:, 0:3] = torch.tensor([0.3, -0.4, 0.0])
+    qd[:, 3:6] = torch.as_tensor(root_R.inv().apply(np.array([0.0, 0.0, wz])), dtype=qd.dtype)
+    env._write_state(env.state, everyone, q, qd)
+    t = env.state.torch()
+    # the metric's view of the same pose: SMPL order joints and global rotations
+    smpl = np.asarray(skeleton.DFS_TO_SMPL)
+    joints = np.zeros((B, 24, 3))
+    quats = np.zeros((B, 24, 4))
+    joints[:, smpl] = t.body_pos.numpy()
+    quats[:, smpl] = t.body_quat.numpy()
+    near = foot_contacts(joints, quats)  # (B, 4) in FOOT_BODIES order
+    assert near.any() and not near.all()  # the offsets leave both kinds
+    from warp_physdiff.metrics.physics import FOOT_BODIES
+    root = joints[:, 0, :2]
+    v = np.array([0.3, -0.4])
+    expected = np.zeros(B)
+    for b in range(B):
+        sp = [np.linalg.norm(v + wz * np.array([-(joints[b, j, 1] - root[b, 1]), joints[b, j, 0] - root[b, 0]]))
+              for j in FOOT_BODIES]
+        sp = np.asarray(sp)
+        expected[b] = sp[near[b]].mean() if near[b].any() else 0.0
+    np.testing.assert_allclose(env.foot_skate().numpy(), expected, rtol=1e-4, atol=1e-6)
+
+    env.reset_to(torch.zeros(B, dtype=torch.long), torch.tensor([0, 5, 10, 15, 20, 25]))  # lifted 5 mm
+    q = env.state.torch().q.clone()
+    q[:, 2] += 0.03
+    env._write_state(env.state, everyone, q, qd)
+    assert (env.foot_skate() == 0).all()
 
 
 def test_horizontal_wrench_limit_bounds_only_the_horizontal_force():

@@ -208,8 +208,9 @@ def test_ppo_trains_alike_on_static_step_outputs():
     ([], lambda c: c.cuda_graph_step, True),
     (["--no-graph-env-step"], lambda c: c.cuda_graph_step, False),
     (["--observation-kernel"], lambda c: c.observation_kernel, True),
-    (["--foot-slip-penalty", "0.5"], lambda c: c.reward.foot_slip_penalty, 0.5)],
-    ids=["graph-env-step-default", "no-graph-env-step", "observation-kernel", "foot-slip-penalty"])
+    (["--foot-slip-penalty", "0.5"], lambda c: c.reward.foot_slip_penalty, 0.5),
+    (["--foot-skate-penalty", "1.5"], lambda c: c.reward.foot_skate_penalty, 1.5)],
+    ids=["graph-env-step-default", "no-graph-env-step", "observation-kernel", "foot-slip-penalty", "foot-skate-penalty"])
 def test_train_imitation_cli_env_flags(tmp_path, capsys, flags, read, value):
     import json
 

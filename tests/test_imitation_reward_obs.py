@@ -69,6 +69,32 @@ def test_foot_slip_penalty_is_subtracted_only_when_on():
         RewardConfig(foot_slip_penalty=-1.0)
 
 
+def test_foot_skate_penalty_is_subtracted_only_when_on_and_adds_to_the_slip_penalty():
+    g = torch.Generator().manual_seed(3)
+    ref = _ref(g)
+    sim = {k: v + 0.01 * torch.randn(v.shape, generator=g, dtype=v.dtype) for k, v in ref.items()}
+    w = torch.zeros(2, 6, dtype=torch.float64)
+    slip = torch.tensor([0.04, 0.25], dtype=torch.float64)
+    skate = torch.tensor([0.05, 0.3], dtype=torch.float64)
+    base, _ = _reward(sim, ref, w)
+    args = [sim[k] for k in ("local_quat", "joint_vel", "body_pos", "body_quat")]
+    refs = [ref[k] for k in ("local_quat", "joint_vel", "body_pos", "body_quat")]
+    pairs = [x for ab in zip(args, refs) for x in ab]
+    on = RewardConfig(foot_skate_penalty=1.5)
+    r, t = imitation_reward(*pairs, w, on, foot_slip=slip, foot_skate=skate)
+    torch.testing.assert_close(r, base - 1.5 * skate, rtol=0, atol=1e-12)  # the slip weight is 0
+    assert "foot_slip_penalty" not in t
+    torch.testing.assert_close(t["foot_skate_penalty"], 1.5 * skate)
+    both = RewardConfig(foot_slip_penalty=2.0, foot_skate_penalty=1.5)
+    r2, _ = imitation_reward(*pairs, w, both, foot_slip=slip, foot_skate=skate)
+    torch.testing.assert_close(r2, base - 2.0 * slip - 1.5 * skate, rtol=0, atol=1e-12)
+    r0, t0 = imitation_reward(*pairs, w, RewardConfig(), foot_skate=skate)
+    assert torch.equal(r0, base) and "foot_skate_penalty" not in t0
+    for name, bad in (("foot_skate_penalty", -0.5), ("skate_contact_height", -0.01), ("foot_skate_penalty", "1")):
+        with pytest.raises(ValueError, match=name):
+            RewardConfig(**{name: bad})
+
+
 def test_reward_hand_computed():
     g = torch.Generator().manual_seed(2)
     ref = _ref(g, B=1)

@@ -43,6 +43,9 @@ def register(sub) -> None:
     p.add_argument("--foot-slip-penalty", type=float, default=0.0,
                    help="weight of the feet's mean squared slip speed in contact in the reward "
                         "(RewardConfig.foot_slip_penalty; 0, the default, is off)")
+    p.add_argument("--foot-skate-penalty", type=float, default=0.0,
+                   help="weight of the foot joints' mean horizontal speed while their body is within 2 cm of the "
+                        "ground (the Skate metric's rule) in the reward (RewardConfig.foot_skate_penalty; 0 is off)")
     p.add_argument("--wrench-horizontal-force-limit", type=float, default=None, metavar="N",
                    help="bound of the two horizontal residual root force components [N] "
                         "(ImitationEnvConfig.wrench_horizontal_force_limit; default: the force limit, 300 N)")
@@ -74,7 +77,8 @@ def run(a: argparse.Namespace) -> int:
     try:
         res = train_imitation(a.corpus, a.out, device=a.device, num_envs=a.num_envs, args=args,
                               env_config=ImitationEnvConfig(seed=a.seed, reward=RewardConfig(joint_mean=a.reward_joint_mean,
-                                                                                                 foot_slip_penalty=a.foot_slip_penalty),
+                                                                                                 foot_slip_penalty=a.foot_slip_penalty,
+                                                                                                 foot_skate_penalty=a.foot_skate_penalty),
                                                             wrench_horizontal_force_limit=a.wrench_horizontal_force_limit,
                                                             cuda_graph_step=a.graph_env_step,
                                                             observation_kernel=a.observation_kernel),

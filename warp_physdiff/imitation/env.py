@@ -186,6 +186,8 @@ class ImitationEnv:
         smpl_of_body = torch.as_tensor(skeleton.DFS_TO_SMPL, device=dev)[self._point_body]
         feet = torch.as_tensor(skeleton.LEFT_FOOT_JOINTS + skeleton.RIGHT_FOOT_JOINTS, device=dev)
         self._foot_points = torch.nonzero(torch.isin(smpl_of_body, feet)).flatten()
+        # the foot bodies (sim order) and, per foot point, its slot among them (foot_skate)
+        self._foot_bodies, self._foot_point_slot = torch.unique(self._point_body[self._foot_points], return_inverse=True)
         fh = config.wrench_force_limit if config.wrench_horizontal_force_limit is None else config.wrench_horizontal_force_limit
         wl = [fh, fh, config.wrench_force_limit] + [config.wrench_torque_limit] * 3
         self._wrench_limit = torch.tensor(wl, device=dev, dtype=torch.float32)
@@ -223,6 +225,26 @@ class ImitationEnv:
         down = (height < self.model.config.ground_height).to(vel.dtype)
         slip2 = (vel[..., :2] ** 2).sum(-1)
         return (slip2 * down).sum(-1) / down.sum(-1).clamp_min(1.0)
+
+    def foot_skate(self, state=None) -> torch.Tensor:
+        """Mean horizontal speed [m/s] ``[B]`` of the foot joints (the origins of the L_Ankle, L_Foot,
+        R_Ankle and R_Foot bodies) whose body's lowest contact point (centre height minus radius) is
+        at most ``config.reward.skate_contact_height`` above ``SimConfig.ground_height`` in ``state``
+        (default: the current one); 0 where no foot body is that low. It is the per-frame quantity of
+        the Skate metric (docs/metrics.md), as a speed instead of a displacement per frame pair
+        (world frame, Z up)."""
+        t = (state or self.state).torch()
+        B = self.num_envs
+        fp = self._foot_points
+        pb = self._point_body[fp]
+        arm = rot.quat_rotate(t.body_quat[:, pb], self._point_pos[fp].expand(B, -1, 3))
+        height = t.body_pos[:, pb, 2] + arm[..., 2] - self._point_radius[fp]
+        nb = self._foot_bodies.shape[0]
+        low = torch.full((B, nb), float("inf"), device=height.device, dtype=height.dtype)
+        low = low.scatter_reduce(1, self._foot_point_slot.expand(B, -1), height, reduce="amin")
+        near = (low <= self.model.config.ground_height + self.config.reward.skate_contact_height).to(height.dtype)
+        speed = t.body_lin_vel[:, self._foot_bodies, :2].norm(dim=-1)
+        return (speed * near).sum(-1) / near.sum(-1).clamp_min(1.0)
 
     def lift(self, ref: ReferenceFrames) -> torch.Tensor:
         """Upward shift [m] ``[k]`` that leaves ``init_clearance`` under the lowest contact point of ``ref``."""
@@ -314,9 +336,10 @@ class ImitationEnv:
         B = self.num_envs
         local = rot.quat_normalize(t.q[:, 7:].reshape(B, 23, 4))
         slip = self.foot_slip(s_out)  # logged always; in the reward only with a foot-slip penalty
+        skate = self.foot_skate(s_out)  # likewise, with a foot-skate penalty
         reward, terms = imitation_reward(local, ref.local_quat[:, 1:], t.qd[:, 6:].reshape(B, 23, 3), ref.joint_ang_vel,
                                          t.body_pos, ref.body_pos, t.body_quat, ref.body_quat, w, self.config.reward,
-                                         foot_slip=slip)
+                                         foot_slip=slip, foot_skate=skate)
         joint_error = (t.body_pos - ref.body_pos).norm(dim=-1).mean(-1)
         bad = (t.nonfinite != 0) | ~torch.isfinite(reward) | ~torch.isfinite(joint_error)
         obs = None
@@ -340,6 +363,7 @@ class ImitationEnv:
                 "terminated": terminated.to(torch.float32).mean(),
                 "joint_error_m": joint_error.mean(),
                 "foot_slip_m2_s2": torch.where(bad, zero, slip).mean(),
+                "foot_skate_m_s": torch.where(bad, zero, skate).mean(),
                 **{k: torch.where(bad, zero, v).mean() for k, v in terms.items()},
             },
         }
@@ -351,7 +375,7 @@ class ImitationEnv:
         Envs that ended are reset (new random episodes) and ``obs`` is their first observation.
         ``info``: ``final_obs`` ``[B, obs_dim]`` (before resets; 0 where non-finite),
         ``nonfinite`` ``[B]`` bool, ``joint_error`` ``[B]`` mean joint position error [m],
-        ``clip``/``frame`` ``[B]`` the reference reached, and ``log`` (scalar means, with ``foot_slip_m2_s2`` the mean of :meth:`foot_slip`).
+        ``clip``/``frame`` ``[B]`` the reference reached, and ``log`` (scalar means, with ``foot_slip_m2_s2`` the mean of :meth:`foot_slip`, ``foot_skate_m_s`` of :meth:`foot_skate`).
 
         The step makes no host synchronisation (no ``.item()``, no data-dependent shapes).
         With ``config.cuda_graph_step`` on a CUDA device it is one CUDA graph replay

@@ -24,6 +24,12 @@ horizontal speed [m^2/s^2] of the foot bodies' contact points that are in ground
 (:meth:`ImitationEnv.foot_slip`): a planted foot that slides costs reward, so the policy has a
 reason to keep it still (docs/physdiff.md, "Where the Skate comes from").
 
+The foot-skate penalty (ours, off by default): ``c_k * skate`` with ``skate`` the mean horizontal
+speed [m/s] of the foot joints (L_Ankle, L_Foot, R_Ankle, R_Foot) whose body's lowest point is at
+most ``skate_contact_height`` above the ground (:meth:`ImitationEnv.foot_skate`), the quantity the
+Skate metric averages (docs/metrics.md). Unlike the slip of the contact points, it also counts a
+foot rolling over its toe box while the ankle moves on, and a low swing foot skimming the ground.
+
 Shapes: ``[B, J, ...]`` per-body tensors (any body order, the same for both arguments),
 results ``[B]``.
 """
@@ -63,10 +69,17 @@ class RewardConfig:
     """average each error over the joints instead of summing (ours; the paper sums)"""
     foot_slip_penalty: float = 0.0
     """c_s: weight of the feet's mean squared slip speed in contact [s^2/m^2] (ours; 0 = off)"""
+    foot_skate_penalty: float = 0.0
+    """c_k: weight of the foot joints' mean horizontal speed near the ground [s/m] (ours; 0 = off)"""
+    skate_contact_height: float = 0.02
+    """a foot body counts as on the ground for the foot-skate term when its lowest point is at most
+    this high [m] (the Skate metric's ``contact_height``)"""
 
     def __post_init__(self) -> None:
-        if not (isinstance(self.foot_slip_penalty, (int, float)) and self.foot_slip_penalty >= 0):
-            raise ValueError(f"RewardConfig.foot_slip_penalty: expected a number >= 0, got {self.foot_slip_penalty!r}")
+        for name in ("foot_slip_penalty", "foot_skate_penalty", "skate_contact_height"):
+            v = getattr(self, name)
+            if not (isinstance(v, (int, float)) and not isinstance(v, bool) and v >= 0):
+                raise ValueError(f"RewardConfig.{name}: expected a number >= 0, got {v!r}")
 
 
 def rotation_angle_sq(q_a: torch.Tensor, q_b: torch.Tensor) -> torch.Tensor:
@@ -86,7 +99,8 @@ def imitation_reward(local_quat: torch.Tensor, ref_local_quat: torch.Tensor,
                      body_quat: torch.Tensor, ref_body_quat: torch.Tensor,
                      wrench_action: torch.Tensor | None = None,
                      config: RewardConfig = RewardConfig(),
-                     foot_slip: torch.Tensor | None = None) -> tuple[torch.Tensor, dict[str, torch.Tensor]]:
+                     foot_slip: torch.Tensor | None = None,
+                     foot_skate: torch.Tensor | None = None) -> tuple[torch.Tensor, dict[str, torch.Tensor]]:
     """The imitation reward ``[B]`` and its terms.
 
     Args:
@@ -98,11 +112,13 @@ def imitation_reward(local_quat: torch.Tensor, ref_local_quat: torch.Tensor,
         config: weights and scales.
         foot_slip: the feet's mean squared slip speed in contact ``[B]`` [m^2/s^2], or None (no
             foot-slip penalty; it is also off while ``config.foot_slip_penalty`` is 0).
+        foot_skate: the foot joints' mean horizontal speed near the ground ``[B]`` [m/s], or None
+            (no foot-skate penalty; also off while ``config.foot_skate_penalty`` is 0).
 
     Returns:
         ``(reward [B], terms)`` with ``terms`` the errors ``err_pose``, ``err_vel``, ``err_pos``,
         ``err_rot``, the ``r_*`` terms, ``wrench_penalty`` and, with a foot-slip penalty,
-        ``foot_slip_penalty``, each ``[B]``.
+        ``foot_slip_penalty`` and, with a foot-skate penalty, ``foot_skate_penalty``, each ``[B]``.
     """
     c = config
     red = (lambda x: x.mean(-1)) if c.joint_mean else (lambda x: x.sum(-1))
@@ -121,8 +137,13 @@ def imitation_reward(local_quat: torch.Tensor, ref_local_quat: torch.Tensor,
         pen = torch.zeros_like(reward)
     terms = {"err_pose": err_pose, "err_vel": err_vel, "err_pos": err_pos, "err_rot": err_rot,
              "r_pose": r_p, "r_vel": r_v, "r_pos": r_j, "r_rot": r_q, "wrench_penalty": pen}
+    reward = reward - pen
     if foot_slip is not None and c.foot_slip_penalty > 0:
         slip_pen = c.foot_slip_penalty * foot_slip
         terms["foot_slip_penalty"] = slip_pen
-        return reward - pen - slip_pen, terms
-    return reward - pen, terms
+        reward = reward - slip_pen
+    if foot_skate is not None and c.foot_skate_penalty > 0:
+        skate_pen = c.foot_skate_penalty * foot_skate
+        terms["foot_skate_penalty"] = skate_pen
+        reward = reward - skate_pen
+    return reward, terms
