@@ -47,39 +47,36 @@ def test_reward_is_one_on_the_reference():
     torch.testing.assert_close(r, torch.ones(2, dtype=torch.float64), rtol=0, atol=1e-12)
 
 
-def test_foot_slip_penalty_is_subtracted_only_when_on():
-    g = torch.Generator().manual_seed(2)
+def _perturbed(seed):
+    """imitation_reward's (sim, ref) argument pairs for a reference and a perturbed copy, a zero wrench, and the paper's reward of them."""
+    g = torch.Generator().manual_seed(seed)
     ref = _ref(g)
     sim = {k: v + 0.01 * torch.randn(v.shape, generator=g, dtype=v.dtype) for k, v in ref.items()}
     w = torch.zeros(2, 6, dtype=torch.float64)
-    slip = torch.tensor([0.04, 0.25], dtype=torch.float64)
     base, terms = _reward(sim, ref, w)
-    assert "foot_slip_penalty" not in terms
+    assert "foot_slip_penalty" not in terms and "foot_skate_penalty" not in terms
+    pairs = [x for k in ("local_quat", "joint_vel", "body_pos", "body_quat") for x in (sim[k], ref[k])]
+    return pairs, w, base
+
+
+def test_foot_slip_penalty_is_subtracted_only_when_on():
+    pairs, w, base = _perturbed(2)
+    slip = torch.tensor([0.04, 0.25], dtype=torch.float64)
     on = RewardConfig(foot_slip_penalty=2.0)
-    args = [sim[k] for k in ("local_quat", "joint_vel", "body_pos", "body_quat")]
-    refs = [ref[k] for k in ("local_quat", "joint_vel", "body_pos", "body_quat")]
-    r, t = imitation_reward(args[0], refs[0], args[1], refs[1], args[2], refs[2], args[3], refs[3], w, on, foot_slip=slip)
+    r, t = imitation_reward(*pairs, w, on, foot_slip=slip)
     torch.testing.assert_close(r, base - 2.0 * slip, rtol=0, atol=1e-12)
     torch.testing.assert_close(t["foot_slip_penalty"], 2.0 * slip)
     # off (weight 0, the default) or no slip given: the reward is the paper's, bitwise
-    r0, _ = imitation_reward(args[0], refs[0], args[1], refs[1], args[2], refs[2], args[3], refs[3], w, RewardConfig(),
-                             foot_slip=slip)
+    r0, _ = imitation_reward(*pairs, w, RewardConfig(), foot_slip=slip)
     assert torch.equal(r0, base)
     with pytest.raises(ValueError, match="foot_slip_penalty"):
         RewardConfig(foot_slip_penalty=-1.0)
 
 
 def test_foot_skate_penalty_is_subtracted_only_when_on_and_adds_to_the_slip_penalty():
-    g = torch.Generator().manual_seed(3)
-    ref = _ref(g)
-    sim = {k: v + 0.01 * torch.randn(v.shape, generator=g, dtype=v.dtype) for k, v in ref.items()}
-    w = torch.zeros(2, 6, dtype=torch.float64)
+    pairs, w, base = _perturbed(3)
     slip = torch.tensor([0.04, 0.25], dtype=torch.float64)
     skate = torch.tensor([0.05, 0.3], dtype=torch.float64)
-    base, _ = _reward(sim, ref, w)
-    args = [sim[k] for k in ("local_quat", "joint_vel", "body_pos", "body_quat")]
-    refs = [ref[k] for k in ("local_quat", "joint_vel", "body_pos", "body_quat")]
-    pairs = [x for ab in zip(args, refs) for x in ab]
     on = RewardConfig(foot_skate_penalty=1.5)
     r, t = imitation_reward(*pairs, w, on, foot_slip=slip, foot_skate=skate)
     torch.testing.assert_close(r, base - 1.5 * skate, rtol=0, atol=1e-12)  # the slip weight is 0
