@@ -3,7 +3,8 @@
 #
 #   bash benchmarks/gpu_suite.sh DIR [CPU_REFERENCE.npz]
 #
-# Run from the repository root with the package importable (installed, or on PYTHONPATH) and
+# Run from the repository root with the package importable (installed; or installed with
+# `pip install --no-deps --no-build-isolation --no-index --target DIR .` and DIR on PYTHONPATH) and
 # MuJoCo Warp for the throughput comparison. CPU_REFERENCE.npz: CPU rollouts recorded elsewhere
 # with `python benchmarks/gpu_check.py --save-reference FILE` (for a Warp without its CPU backend).
 # Each step has a time limit (seconds, env vars T_*), so one slow step cannot eat the rest.
