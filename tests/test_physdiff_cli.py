@@ -16,7 +16,7 @@ import torch
 
 from warp_physdiff.cli import main
 from warp_physdiff.diffusion.checkpoint import save_checkpoint
-from warp_physdiff.imitation.export import SHIPPED_POLICY, export_policy, load_policy
+from warp_physdiff.imitation.export import NETWORK_KEYS, SHIPPED_POLICY, export_networks, export_policy, load_policy
 from warp_physdiff.imitation.projector import PhysicsProjector, ProjectorConfig
 
 from conftest import REPO
@@ -137,6 +137,36 @@ def test_export_policy_matches_the_checkpoint(tmp_path, capsys):
     assert shipped.env_config == dataclasses.replace(cfg_t, observation_kernel=True)
     assert shipped.policy_info["epoch"] == info_t["epoch"] and cfg_t.reward.foot_slip_penalty > 0
     torch.testing.assert_close(shipped.policy.act(obs), tuned.act(obs), rtol=0, atol=0)
+
+
+def test_export_networks_keeps_the_networks_alone(tmp_path, capsys):
+    out = tmp_path / "nets" / "epoch_x"
+    assert main(["export-policy", "--networks", "--run", str(RUN), "--out", str(out)]) == 0
+    assert "wrote" in capsys.readouterr().out
+    manifest = json.loads((out / "manifest.json").read_text())
+    assert tuple(manifest["state"]["__dict__"]) == NETWORK_KEYS
+    assert not (out.parent / "latest.json").exists()
+    ck = RUN / "checkpoints" / json.loads((RUN / "checkpoints" / "latest.json").read_text())["checkpoint"]
+    full_size = sum(f.stat().st_size for f in ck.iterdir())
+    assert sum(f.stat().st_size for f in out.iterdir()) < 0.6 * full_size
+    nets, cfg_n, info_n = load_policy(out)
+    full, cfg_c, _ = load_policy(RUN)
+    assert cfg_n == cfg_c and info_n["epoch"] == RUN_EPOCH
+    obs = torch.randn(16, full.obs_dim, generator=torch.Generator().manual_seed(2)) * 2
+    torch.testing.assert_close(nets.act(obs), full.act(obs), rtol=0, atol=0)
+    from warp_physdiff.policy import load_actor_critic
+
+    a, _ = load_actor_critic(out)
+    b, _ = load_actor_critic(ck)
+    for (ka, va), (kb, vb) in zip(a.state_dict().items(), b.state_dict().items()):  # critic included
+        assert ka == kb and torch.equal(va, vb)
+    # nothing is overwritten; bad input is named
+    with pytest.raises(ValueError, match="out: .* exists already"):
+        export_networks(RUN, out)
+    with pytest.raises(ValueError, match="run: expected a PPO checkpoint folder"):
+        export_networks(tmp_path / "nowhere", tmp_path / "z")
+    assert main(["export-policy", "--networks", "--dtype", "float16", "--run", str(RUN), "--out", str(tmp_path / "h")]) == 2
+    assert "dtype" in capsys.readouterr().err and not (tmp_path / "h").exists()
 
 
 def test_export_policy_float16_and_bad_input(tmp_path):

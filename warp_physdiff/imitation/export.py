@@ -16,6 +16,10 @@ those to a folder:
 
 :func:`load_policy` reads either such a folder or a training checkpoint folder (or a training run
 folder, whose ``checkpoints/latest.json`` names the checkpoint).
+
+:func:`export_networks` writes the other kind of folder kept in ``training/*/networks``: the
+checkpoint without its optimiser, RNG and env state (policy, value network, normaliser and the
+env config, ~19 MB), a ``--policy`` folder and the ``--init-from`` folder of a fine-tune.
 """
 
 from __future__ import annotations
@@ -26,10 +30,10 @@ from pathlib import Path
 
 import torch
 
-from ..policy import ActorCritic, latest_checkpoint, load_checkpoint
+from ..policy import ActorCritic, latest_checkpoint, load_checkpoint, save_checkpoint
 from .env import ImitationEnvConfig
 
-__all__ = ["POLICY_FORMAT", "SHIPPED_POLICY", "export_policy", "load_policy", "is_exported_policy",
+__all__ = ["POLICY_FORMAT", "SHIPPED_POLICY", "NETWORK_KEYS", "export_policy", "export_networks", "load_policy", "is_exported_policy",
            "resolve_checkpoint"]
 
 POLICY_FORMAT = "warp_physdiff.imitation.policy"
@@ -68,6 +72,34 @@ def resolve_checkpoint(path: str | os.PathLike) -> Path:
             return ck
     raise ValueError(f"run: expected a PPO checkpoint folder or a training run folder with "
                      f"checkpoints/latest.json, got {str(p)!r}")
+
+
+NETWORK_KEYS = ("kind", "model_config", "model", "extra", "epoch", "global_step")
+"""What :func:`export_networks` keeps of a PPO checkpoint."""
+
+
+def export_networks(run: str | os.PathLike, out: str | os.PathLike) -> Path:
+    """Write the networks of a PPO checkpoint (see the module docstring) as a checkpoint folder.
+
+    Args:
+        run: a training run folder, its ``checkpoints`` folder, or one checkpoint folder.
+        out: the folder to write; it must not exist yet (nothing is overwritten). Its parent's
+            ``latest.json`` is left alone.
+
+    Returns:
+        ``out`` as a Path: a folder that ``load_policy``, ``--policy`` and
+        ``train-imitation --init-from`` read.
+    """
+    out = Path(out)
+    if out.exists():
+        raise ValueError(f"out: {str(out)!r} exists already; name a new folder")
+    ck = resolve_checkpoint(run)
+    state = load_checkpoint(ck, map_location="cpu")
+    if state.get("kind") != "warp_physdiff.policy.ppo":
+        raise ValueError(f"run: {ck} is not a PPO checkpoint (kind {state.get('kind')!r})")
+    if "env" not in state.get("extra", {}):
+        raise ValueError(f"run: {ck} has no env config (not saved by train-imitation)")
+    return save_checkpoint(out, {k: state[k] for k in NETWORK_KEYS}, update_latest=False)
 
 
 def is_exported_policy(path: str | os.PathLike) -> bool:
