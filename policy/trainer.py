@@ -32,7 +32,10 @@ from __future__ import annotations
 
 import dataclasses
 import math
+import signal
+import threading
 import time
+from contextlib import contextmanager
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, Callable, Protocol
@@ -586,6 +589,8 @@ class TrainResult:
     """the last checkpoint written (None without a run folder)"""
     epoch: int = 0
     """epochs done in total (including those before a resume)"""
+    stopped_early: bool = False
+    """stopped before ``args.epochs`` by the time limit or a SIGINT / SIGTERM (with a checkpoint)"""
 
 
 def check_init_from(init_from: str | Path | None) -> None:
@@ -594,11 +599,38 @@ def check_init_from(init_from: str | Path | None) -> None:
         raise ValueError(f"init_from: expected a PPO checkpoint folder, got {str(init_from)!r} (no such folder)")
 
 
+@contextmanager
+def _stop_on_signals():
+    """While inside, the first SIGINT or SIGTERM only asks the loop to stop (``flag["stop"]``);
+    a second SIGINT interrupts as usual. Handlers are installed from the main thread only and
+    restored on exit."""
+    flag = {"stop": False}
+    if threading.current_thread() is not threading.main_thread():
+        yield flag
+        return
+
+    def ask(signum, frame):
+        if flag["stop"] and signum == signal.SIGINT:
+            raise KeyboardInterrupt
+        flag["stop"] = True
+        print(f"ppo: {signal.Signals(signum).name} received: stopping after this epoch with a checkpoint "
+              "(press Ctrl-C again to interrupt now)", flush=True)
+
+    old = {s: signal.signal(s, ask) for s in (signal.SIGINT, signal.SIGTERM)}
+    try:
+        yield flag
+    finally:
+        for s, h in old.items():
+            signal.signal(s, h)
+
+
 def train(env: VecEnv, args: Args, run_dir: str | Path | None = None, resume: bool = False,
           progress_fn: Callable[[int, dict[str, float]], None] | None = None,
           extra: dict | None = None, world: Distributed | None = None,
           init_from: str | Path | None = None) -> TrainResult:
-    """Train PPO on ``env`` until ``args.epochs`` epochs are done (or ``args.time_limit_s`` passes).
+    """Train PPO on ``env`` until ``args.epochs`` epochs are done (or ``args.time_limit_s`` passes,
+    or a SIGINT / SIGTERM arrives: the epoch under way finishes and a checkpoint is written first;
+    a second SIGINT interrupts at once).
 
     Args:
         env: a :class:`VecEnv`.
@@ -631,27 +663,29 @@ def train(env: VecEnv, args: Args, run_dir: str | Path | None = None, resume: bo
     main = world is None or world.is_main
     bar = tqdm(total=args.epochs, initial=trainer.epoch, disable=not (args.progress_bar and main), desc="ppo",
                unit="epoch")
-    try:
-        while trainer.epoch < args.epochs:
-            metrics = trainer.train_epoch()
-            result.metrics.append(metrics)
-            trainer._log(metrics)
-            bar.update(1)
-            bar.set_postfix(reward=f"{metrics['charts/mean_reward']:.3f}")
-            if progress_fn is not None:
-                progress_fn(trainer.epoch, metrics)
-            out_of_time = args.time_limit_s > 0 and time.perf_counter() - start > args.time_limit_s
-            if world is not None and args.time_limit_s > 0:  # every rank stops with rank 0
-                flag = torch.tensor([float(out_of_time and world.is_main)], device=trainer.device)
-                out_of_time = bool(world.all_reduce_max(flag)[0] > 0)
-            due = args.checkpoint_every > 0 and trainer.epoch % args.checkpoint_every == 0
-            if run_dir is not None and (due or out_of_time or trainer.epoch == args.epochs):
-                result.checkpoint = trainer.save()
-            if out_of_time:
-                break
-    finally:
-        bar.close()
-        trainer.close()
+    with _stop_on_signals() as signalled:
+        try:
+            while trainer.epoch < args.epochs:
+                metrics = trainer.train_epoch()
+                result.metrics.append(metrics)
+                trainer._log(metrics)
+                bar.update(1)
+                bar.set_postfix(reward=f"{metrics['charts/mean_reward']:.3f}")
+                if progress_fn is not None:
+                    progress_fn(trainer.epoch, metrics)
+                out_of_time = args.time_limit_s > 0 and time.perf_counter() - start > args.time_limit_s
+                stop = (out_of_time and (world is None or world.is_main)) or signalled["stop"]
+                if world is not None:  # every rank stops with rank 0's clock or any rank's signal
+                    stop = bool(world.all_reduce_max(torch.tensor([float(stop)], device=trainer.device))[0] > 0)
+                due = args.checkpoint_every > 0 and trainer.epoch % args.checkpoint_every == 0
+                if run_dir is not None and (due or stop or trainer.epoch == args.epochs):
+                    result.checkpoint = trainer.save()
+                if stop:
+                    result.stopped_early = trainer.epoch < args.epochs
+                    break
+        finally:
+            bar.close()
+            trainer.close()
     result.epoch = trainer.epoch
     return result
 

@@ -3,6 +3,8 @@
 from __future__ import annotations
 
 import dataclasses
+import os
+import signal
 
 import pytest
 import torch
@@ -76,6 +78,33 @@ def test_resume_continues_bitwise(tmp_path, reset_every_epoch):
     obs = torch.randn(3, 4)
     torch.testing.assert_close(model.act(obs), resumed.model.act(obs), rtol=0, atol=0)
     assert (run / "tb").is_dir()
+
+
+def test_sigterm_stops_with_a_checkpoint_and_the_resume_matches_a_straight_run(tmp_path):
+    straight = train(PointMassEnv(num_envs=16, horizon=5, seed=1), SMALL)
+    before = signal.getsignal(signal.SIGTERM), signal.getsignal(signal.SIGINT)
+    run = tmp_path / "run"
+
+    def terminate_after(epoch, metrics):
+        if epoch == 1:
+            os.kill(os.getpid(), signal.SIGTERM)
+
+    first = train(PointMassEnv(num_envs=16, horizon=5, seed=1), SMALL, run_dir=run, progress_fn=terminate_after)
+    assert first.epoch == 1 and first.stopped_early and first.checkpoint.name == "epoch_000001"
+    assert (signal.getsignal(signal.SIGTERM), signal.getsignal(signal.SIGINT)) == before
+    resumed = train(PointMassEnv(num_envs=16, horizon=5, seed=99), SMALL, run_dir=run, resume=True)
+    assert resumed.epoch == 4 and not resumed.stopped_early
+    for a, b in zip(_params(straight.model), _params(resumed.model)):
+        assert torch.equal(a, b)
+
+    def interrupt_twice(epoch, metrics):
+        os.kill(os.getpid(), signal.SIGINT)
+        os.kill(os.getpid(), signal.SIGINT)
+
+    with pytest.raises(KeyboardInterrupt):
+        train(PointMassEnv(num_envs=16, horizon=5, seed=1), SMALL, run_dir=tmp_path / "run2", progress_fn=interrupt_twice)
+    assert (signal.getsignal(signal.SIGTERM), signal.getsignal(signal.SIGINT)) == before
+    assert latest_checkpoint(tmp_path / "run2" / "checkpoints") is None  # interrupted, not stopped: nothing saved
 
 
 def test_compact_checkpoints_store_bfloat16_moments_and_resume_close(tmp_path):
