@@ -23,8 +23,8 @@ from conftest import REPO
 
 RUN = REPO / "training" / "imitation"
 RUN_EPOCH = int(json.loads((RUN / "checkpoints" / "latest.json").read_text())["checkpoint"].split("_")[1])
-SHIPPED_NETWORKS = sorted((REPO / "training" / "imitation-slip" / "networks").iterdir())[-1]
-"""The networks of the shipped policy: the foot-slip fine-tune of ``RUN`` (training/imitation-slip)."""
+SHIPPED_NETWORKS = sorted((REPO / "training" / "imitation-skate-gpu4" / "networks").iterdir())[-1]
+"""The networks of the shipped policy: the last foot-skate fine-tune of ``RUN``'s line (training/imitation-skate-gpu4)."""
 """The epoch of the run's latest checkpoint (the shipped policy is exported from it)."""
 
 
@@ -136,6 +136,7 @@ def test_export_policy_matches_the_checkpoint(tmp_path, capsys):
     tuned, cfg_t, info_t = load_policy(SHIPPED_NETWORKS)
     assert shipped.env_config == dataclasses.replace(cfg_t, observation_kernel=True)
     assert shipped.policy_info["epoch"] == info_t["epoch"] and cfg_t.reward.foot_slip_penalty > 0
+    assert cfg_t.reward.foot_skate_penalty > 0
     torch.testing.assert_close(shipped.policy.act(obs), tuned.act(obs), rtol=0, atol=0)
 
 
