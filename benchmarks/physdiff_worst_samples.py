@@ -9,6 +9,8 @@ of each metric that those samples carry. The means over the successful projectio
 diagnosis only: the row's figure counts every sample.
 
     python benchmarks/physdiff_worst_samples.py --corpus CORPUS --task text --schedule end4 --repeat 1
+    # the captured test clips of the same conditions, projected once (the "Real motion, projected x1" row)
+    python benchmarks/physdiff_worst_samples.py --corpus CORPUS --task text --schedule real_projected
 """
 
 from __future__ import annotations
@@ -82,7 +84,9 @@ def main() -> None:
     p.add_argument("--weights", default="", help="denoiser .pt (default: the shipped weights)")
     p.add_argument("--policy", default="", help="imitation policy folder (default: the shipped one)")
     p.add_argument("--task", default="text", choices=["text", "action"])
-    p.add_argument("--schedule", default="end4", help="the row's schedule (as `warp-physdiff sample --schedule`)")
+    p.add_argument("--schedule", default="end4",
+                   help="the row's schedule (as `warp-physdiff sample --schedule`), or real_projected: the "
+                        "conditions' captured test clips projected once")
     p.add_argument("--num", type=int, default=64, help="conditions (test clips)")
     p.add_argument("--max-seconds", type=float, default=3.0, help="cap on motion lengths [s]")
     p.add_argument("--batch", type=int, default=64, help="samples per sampler call")
@@ -114,7 +118,11 @@ def main() -> None:
     idx, caps, contents, frames = exp.conditions(ref, args.num, max_frames, rng, known)
     texts, acts = (None, contents) if args.task == "action" else (caps, None)
     t0 = time.perf_counter()
-    _, m, ok, _ = exp.sample_row(sampler, args.schedule, texts, acts, frames, args.batch, args.seed + 1000 * args.repeat)
+    if args.schedule == "real_projected":  # the captured test clips, projected once (no diffusion)
+        _, m, ok, _ = exp.real_projected_row(sampler, ref, idx, frames, args.batch)
+    else:
+        _, m, ok, _ = exp.sample_row(sampler, args.schedule, texts, acts, frames, args.batch,
+                                     args.seed + 1000 * args.repeat)
     labels = list(contents) if args.task == "action" else list(caps)
     rows = worst_rows(m, ok, labels, frames, min(args.worst, len(frames)))
     print(f"{args.task}, schedule {args.schedule}, {len(frames)} conditions, <= {max_frames / gen.fps:g} s, "
