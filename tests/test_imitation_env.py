@@ -277,3 +277,32 @@ def test_horizontal_wrench_limit_bounds_only_the_horizontal_force():
     d = dataclasses.asdict(ImitationEnvConfig())
     del d["wrench_horizontal_force_limit"]
     assert ImitationEnvConfig.from_dict(d).wrench_horizontal_force_limit is None
+
+
+def test_down_wrench_limit_bounds_only_the_downward_force():
+    """``wrench_down_force_limit`` scales a negative (downward, world -Z) vertical force; an
+    upward one, the horizontal ones and the torques keep their bounds."""
+    lib = MotionLibrary([_walk(), _still()])
+    cfg = ImitationEnvConfig(seed=3, wrench_down_force_limit=40.0)
+    env = ImitationEnv(lib, num_envs=2, config=cfg)
+    env.reset()
+    a = torch.zeros(2, ACT_DIM)
+    a[0, 69:75] = torch.tensor([0.5, 0.0, -2.0, 0.0, 0.0, -1.0])  # pressed down (clipped to -1)
+    a[1, 69:75] = torch.tensor([0.0, -0.5, 0.75, 1.0, 0.0, 0.0])  # lifted
+    env.apply_action(a)
+    f = env._ctrl.root_wrench
+    assert float(f[0, 2]) == pytest.approx(-40.0, abs=1e-4)
+    assert float(f[1, 2]) == pytest.approx(0.75 * cfg.wrench_force_limit, abs=1e-3)
+    assert torch.allclose(f[:, :2].norm(dim=-1), torch.tensor([150.0, 150.0]), atol=1e-3)
+    assert torch.allclose(f[:, 3:].norm(dim=-1), torch.full((2,), cfg.wrench_torque_limit), atol=1e-4)
+    # unset, both directions are bounded by wrench_force_limit
+    env0 = ImitationEnv(lib, num_envs=2, config=ImitationEnvConfig(seed=3))
+    env0.reset()
+    env0.apply_action(a)
+    assert float(env0._ctrl.root_wrench[0, 2]) == pytest.approx(-300.0, abs=1e-3)
+    for bad in (-1.0, "50", True):
+        with pytest.raises(ValueError, match="wrench_down_force_limit"):
+            ImitationEnvConfig(wrench_down_force_limit=bad)
+    d = dataclasses.asdict(ImitationEnvConfig())
+    del d["wrench_down_force_limit"]
+    assert ImitationEnvConfig.from_dict(d).wrench_down_force_limit is None

@@ -49,6 +49,9 @@ def register(sub) -> None:
     p.add_argument("--wrench-horizontal-force-limit", type=float, default=None, metavar="N",
                    help="bound of the two horizontal residual root force components [N] "
                         "(ImitationEnvConfig.wrench_horizontal_force_limit; default: the force limit, 300 N)")
+    p.add_argument("--wrench-down-force-limit", type=float, default=None, metavar="N",
+                   help="bound of the downward residual root force [N] (ImitationEnvConfig.wrench_down_force_limit; "
+                        "default: the force limit, 300 N; the upward bound stays the force limit)")
     p.add_argument("--graph-env-step", action=argparse.BooleanOptionalAction, default=True,
                    help="on CUDA, replay each env step as one CUDA graph (ImitationEnvConfig.cuda_graph_step; "
                         "on by default, --no-graph-env-step for the eager step)")
@@ -80,6 +83,7 @@ def run(a: argparse.Namespace) -> int:
                                                                                                  foot_slip_penalty=a.foot_slip_penalty,
                                                                                                  foot_skate_penalty=a.foot_skate_penalty),
                                                             wrench_horizontal_force_limit=a.wrench_horizontal_force_limit,
+                                                            wrench_down_force_limit=a.wrench_down_force_limit,
                                                             cuda_graph_step=a.graph_env_step,
                                                             observation_kernel=a.observation_kernel),
                               split=a.split, max_clips=a.max_clips,

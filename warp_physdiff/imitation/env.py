@@ -28,7 +28,8 @@ Action (``act_dim = 75``)
   ``target_j = r_ref_j(t+1) exp(a_j)`` (in the child frame): the PD targets;
 * ``action[:, 69:75]``: the residual root wrench, clipped to [-1, 1] and scaled by
   ``wrench_force_limit`` [N] (3 force components; the two horizontal ones by
-  ``wrench_horizontal_force_limit`` when it is set) and ``wrench_torque_limit`` [N m] (3 torque
+  ``wrench_horizontal_force_limit`` when it is set, the downward part of the vertical one by
+  ``wrench_down_force_limit`` when that is) and ``wrench_torque_limit`` [N m] (3 torque
   components), given in the root's heading frame and rotated to the world for the simulator.
 
 Reward: :func:`warp_physdiff.imitation.reward.imitation_reward` against the reference frame the
@@ -82,6 +83,12 @@ class ImitationEnvConfig:
     wrench_horizontal_force_limit: float | None = None
     """bound of the two horizontal residual force components (x, y of the heading frame, Z up) [N];
     None: ``wrench_force_limit`` (ours; a smaller bound leaves the horizontal push to the feet)"""
+    wrench_down_force_limit: float | None = None
+    """bound of the downward (world -Z) residual root force [N]; None: ``wrench_force_limit``
+    (ours; the upward bound stays ``wrench_force_limit``). The foot-slip and foot-skate fine-tunes
+    learned to press the standing body onto the ground with this force, which buys its feet
+    friction a real body's weight would not give (``benchmarks/residual_wrench_use.py``); a small
+    bound leaves them the friction of their own weight"""
     termination_distance: float = 0.5
     """terminate when the mean joint position error exceeds this [m]"""
     init_clearance: float = 0.005
@@ -130,10 +137,10 @@ class ImitationEnvConfig:
         for name in ("wrench_force_limit", "wrench_torque_limit", "init_clearance"):
             if not getattr(self, name) >= 0:
                 raise ValueError(f"ImitationEnvConfig.{name}: expected a non-negative number, got {getattr(self, name)!r}")
-        h = self.wrench_horizontal_force_limit
-        if h is not None and not (isinstance(h, (int, float)) and not isinstance(h, bool) and h >= 0):
-            raise ValueError("ImitationEnvConfig.wrench_horizontal_force_limit: expected None or a non-negative "
-                             f"force [N], got {h!r}")
+        for name in ("wrench_horizontal_force_limit", "wrench_down_force_limit"):
+            h = getattr(self, name)
+            if h is not None and not (isinstance(h, (int, float)) and not isinstance(h, bool) and h >= 0):
+                raise ValueError(f"ImitationEnvConfig.{name}: expected None or a non-negative force [N], got {h!r}")
 
 
 class ImitationEnv:
@@ -191,6 +198,9 @@ class ImitationEnv:
         fh = config.wrench_force_limit if config.wrench_horizontal_force_limit is None else config.wrench_horizontal_force_limit
         wl = [fh, fh, config.wrench_force_limit] + [config.wrench_torque_limit] * 3
         self._wrench_limit = torch.tensor(wl, device=dev, dtype=torch.float32)
+        # the bounds of the negative side: the same but for the downward force
+        fd = config.wrench_force_limit if config.wrench_down_force_limit is None else config.wrench_down_force_limit
+        self._wrench_limit_neg = torch.tensor(wl[:2] + [fd] + wl[3:], device=dev, dtype=torch.float32)
         # the graphed step (CUDA only; on CPU the option is ignored and step() runs eagerly)
         self._graphed = GraphedStep(self) if config.cuda_graph_step and dev.type == "cuda" else None
 
@@ -308,7 +318,7 @@ class ImitationEnv:
         self._ctrl.joint_target.copy_(rot.quat_mul(ref_next.local_quat[:, 1:], offs))
         w = action[:, NUM_JOINT_ACTIONS:].clamp(-1.0, 1.0)
         h = rot.quat_heading(self.state.torch().body_quat[:, 0])
-        wrench = w * self._wrench_limit
+        wrench = w * torch.where(w < 0, self._wrench_limit_neg, self._wrench_limit)
         self._ctrl.root_wrench.copy_(torch.cat([rot.quat_rotate(h, wrench[:, :3]), rot.quat_rotate(h, wrench[:, 3:])], -1))
         return w
 
