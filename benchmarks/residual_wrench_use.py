@@ -17,6 +17,7 @@ one that lifts an airborne body lets it hang (Float outside flight phases).
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import time
 from pathlib import Path
 
@@ -24,7 +25,7 @@ import numpy as np
 
 from warp_physdiff.body.spec import default_body
 from warp_physdiff.imitation.evaluation import ImitationEvalConfig, corpus_clips, imitate, load_policy
-from warp_physdiff.metrics.physics import GRAVITY, body_lowest_points
+from warp_physdiff.metrics.physics import GRAVITY, body_lowest_points, physics_metrics
 from warp_physdiff.motion.motion import load_motions
 
 
@@ -57,31 +58,42 @@ def main() -> None:
     p.add_argument("--split", default="test", choices=("train", "val", "test"))
     p.add_argument("--policy", nargs="+", default=["warp_physdiff/assets/imitation"], help="policy folders")
     p.add_argument("--contact-height", type=float, default=0.02, help="contact threshold [m] (the metrics' default)")
+    p.add_argument("--down-force-limit", type=float, default=None, metavar="N",
+                   help="track with ImitationEnvConfig.wrench_down_force_limit set to N [N] (a what-if for "
+                        "policies trained without the bound)")
     p.add_argument("--device", default="cpu")
     args = p.parse_args()
+    if args.down_force_limit is not None and not args.down_force_limit >= 0:
+        p.error("--down-force-limit: expected a non-negative force [N]")
     body = default_body()
     weight = float(body.total_mass) * GRAVITY
     clips = [c for c in corpus_clips(args.corpus, args.split) if c["source"] != "deepmimic"]
     motions = [load_motions(Path(args.corpus) / c["motion"])[0] for c in clips]
     print(f"{args.split} split, {len(clips)} Bandai-Namco clips, residual wrench on; body weight {weight:.0f} N; "
-          f"contact: lowest point <= {args.contact_height * 1000:g} mm\n")
+          f"contact: lowest point <= {args.contact_height * 1000:g} mm; downward force bound "
+          f"{'as trained' if args.down_force_limit is None else f'{args.down_force_limit:g} N'}\n")
     print("| policy (epoch) | steps in contact | F_z in contact [N] | of weight | \\|F_xy\\| in contact [N] | "
-          "steps airborne | F_z airborne [N] | \\|F_xy\\| airborne [N] | seconds |\n"
-          "|---|---:|---:|---:|---:|---:|---:|---:|---:|")
+          "steps airborne | F_z airborne [N] | \\|F_xy\\| airborne [N] | success | sim Skate [mm] | "
+          "sim Phys-Err [mm] | seconds |\n"
+          "|---|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|")
     for pol in args.policy:
         model, env_config, info = load_policy(pol)
+        if args.down_force_limit is not None:
+            env_config = dataclasses.replace(env_config, wrench_down_force_limit=args.down_force_limit)
         t0 = time.perf_counter()
         res = imitate(motions, model, args.device, ImitationEvalConfig(), env_config, body)
         parts = [wrench_by_contact(body_lowest_points(m.joints, m.global_quat, body).min(-1), w, args.contact_height)
                  for m, w in zip(res.simulated, res.residual_wrench)]
         cat = {k: np.concatenate([q[k] for q in parts]) for k in parts[0]}
+        pm = physics_metrics(res.simulated, body).mean()
 
         def mean(k):
             return float(np.mean(cat[k])) if len(cat[k]) else float("nan")
 
         print(f"| {pol} ({info.get('epoch')}) | {len(cat['contact_fz'])} | {mean('contact_fz'):+.0f} | "
               f"{mean('contact_fz') / weight:+.0%} | {mean('contact_fxy'):.0f} | {len(cat['air_fz'])} | "
-              f"{mean('air_fz'):+.0f} | {mean('air_fxy'):.0f} | {time.perf_counter() - t0:.0f} |", flush=True)
+              f"{mean('air_fz'):+.0f} | {mean('air_fxy'):.0f} | {np.mean(res.success):.1%} | {pm['Skate']:.1f} | "
+              f"{pm['Phys-Err']:.1f} | {time.perf_counter() - t0:.0f} |", flush=True)
 
 
 if __name__ == "__main__":
