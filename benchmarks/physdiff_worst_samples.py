@@ -92,6 +92,9 @@ def main() -> None:
     p.add_argument("--batch", type=int, default=64, help="samples per sampler call")
     p.add_argument("--repeat", type=int, default=0, help="which repetition's noise seed (seed + 1000 repeat)")
     p.add_argument("--worst", type=int, default=10, help="rows of the table")
+    p.add_argument("--down-force-limit", type=float, default=None, metavar="N",
+                   help="project with the downward residual force bounded at N [N] "
+                        "(ProjectorConfig.wrench_down_force_limit; default: as the policy was trained)")
     p.add_argument("--seed", type=int, default=0)
     p.add_argument("--device", default="cpu")
     args = p.parse_args()
@@ -101,12 +104,14 @@ def main() -> None:
         p.error("--repeat: expected a repetition index >= 0")
     if args.worst < 1:
         p.error("--worst: expected at least 1 row")
+    if args.down_force_limit is not None and not args.down_force_limit >= 0:
+        p.error("--down-force-limit: expected a non-negative force [N]")
     import physdiff_experiments as exp
 
     torch.manual_seed(args.seed)
     gen = MotionGenerator.from_checkpoint(args.weights or None, device=args.device)
     proj = PhysicsProjector(args.policy or SHIPPED_POLICY, device="cuda:0" if args.device == "cuda" else args.device,
-                            config=ProjectorConfig(batch_size=1024))
+                            config=ProjectorConfig(batch_size=1024, wrench_down_force_limit=args.down_force_limit))
     sampler = PhysDiffSampler(gen, proj, PhysDiffConfig(progress=False))
     ref = load_corpus_features(args.corpus, "test")
     rng = np.random.default_rng(args.seed)
@@ -127,7 +132,9 @@ def main() -> None:
     rows = worst_rows(m, ok, labels, frames, min(args.worst, len(frames)))
     print(f"{args.task}, schedule {args.schedule}, {len(frames)} conditions, <= {max_frames / gen.fps:g} s, "
           f"repetition {args.repeat} (seed {args.seed + 1000 * args.repeat}); policy epoch "
-          f"{proj.policy_info.get('epoch', '?')}; {time.perf_counter() - t0:.0f} s\n")
+          f"{proj.policy_info.get('epoch', '?')}; downward residual force bound "
+          f"{proj.env_config.wrench_down_force_limit if proj.env_config.wrench_down_force_limit is not None else 'as trained'}; "
+          f"{time.perf_counter() - t0:.0f} s\n")
     print("| # | condition | frames | Penetrate | Float | Skate | Phys-Err | flight frames | projection ok |\n"
           "|---:|---|---:|---:|---:|---:|---:|---:|---|")
     for r in rows:

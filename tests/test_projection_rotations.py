@@ -178,3 +178,27 @@ def test_projector_residual_flag_reaches_the_rollout(monkeypatch):
     for residual in (True, False):
         PhysicsProjector(None, config=ProjectorConfig(residual=residual)).project([m])
     assert seen == [True, False]
+
+
+def test_projector_down_force_limit_reaches_the_tracking_env(monkeypatch):
+    """``ProjectorConfig.wrench_down_force_limit`` overrides the policy's trained bound of the
+    downward residual force in the env the projection runs; None keeps the trained one."""
+    import warp_physdiff.imitation.projector as projector_mod
+    from warp_physdiff.imitation.projector import PhysicsProjector, ProjectorConfig
+
+    limits = []
+
+    class Spy(projector_mod.TrackingLoop):
+        def __init__(self, *a, **kw):
+            super().__init__(*a, **kw)
+            limits.append((self.env.config.wrench_down_force_limit, float(self.env._wrench_limit_neg[2]),
+                           float(self.env._wrench_limit[2])))
+
+    monkeypatch.setattr(projector_mod, "TrackingLoop", Spy)
+    m = _twisted_motion(T=6, fps=30.0)
+    PhysicsProjector(None, config=ProjectorConfig(wrench_down_force_limit=0.0)).project([m])
+    PhysicsProjector(None).project([m])
+    assert limits == [(0.0, 0.0, 300.0), (None, 300.0, 300.0)]
+    for bad in (-5.0, "0", True):
+        with pytest.raises(ValueError, match="ProjectorConfig.wrench_down_force_limit"):
+            ProjectorConfig(wrench_down_force_limit=bad)

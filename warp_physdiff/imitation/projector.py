@@ -67,11 +67,19 @@ class ProjectorConfig:
     """compute the policy's observations in one Warp launch (``ImitationEnvConfig.observation_kernel``,
     equal to the torch operators within float32 rounding) whatever the policy's env settings say;
     False keeps the env settings' choice"""
+    wrench_down_force_limit: float | None = None
+    """bound of the downward (world -Z) residual root force during projection [N]; None: the
+    policy's trained bound (``ImitationEnvConfig.wrench_down_force_limit``). 0 takes away the
+    force with which the foot-slip and foot-skate fine-tunes press the standing body onto the
+    ground (``benchmarks/residual_wrench_use.py``); the upward and horizontal bounds are kept"""
 
     def __post_init__(self) -> None:
         for name in ("cuda_graph", "observation_kernel"):
             if not isinstance(getattr(self, name), bool):
                 raise ValueError(f"ProjectorConfig.{name}: expected a bool, got {getattr(self, name)!r}")
+        d = self.wrench_down_force_limit
+        if d is not None and not (isinstance(d, (int, float)) and not isinstance(d, bool) and d >= 0):
+            raise ValueError(f"ProjectorConfig.wrench_down_force_limit: expected None or a non-negative force [N], got {d!r}")
 
 
 @dataclass
@@ -117,6 +125,8 @@ class PhysicsProjector:
         self.env_config = env_config or ImitationEnvConfig()
         if config.observation_kernel and not self.env_config.observation_kernel:
             self.env_config = dataclasses.replace(self.env_config, observation_kernel=True)
+        if config.wrench_down_force_limit is not None:
+            self.env_config = dataclasses.replace(self.env_config, wrench_down_force_limit=float(config.wrench_down_force_limit))
         self.policy = policy
         self._loop: TrackingLoop | None = None
         """the last graphed batch's tracking loop (CUDA), restarted on batches of the same lengths"""
