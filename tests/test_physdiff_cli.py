@@ -57,6 +57,8 @@ def _err(capsys):
     (["--action", "stand", "--schedule", "end60"], "needs steps"),
     (["--action", "stand", "--out", "motion.txt"], "--out: expected a file name ending in .usda"),
     (["--action", "stand", "--gif", "a.png"], "--gif: expected a file name ending in .gif"),
+    (["--action", "stand", "--wrench-down-force-limit", "-1"], "--wrench-down-force-limit: expected a force >= 0"),
+    (["--action", "stand", "--wrench-down-force-limit", "nan"], "--wrench-down-force-limit: expected a force >= 0"),
 ])
 def test_sample_refuses_bad_input_before_loading(argv, message, capsys, tmp_path):
     # a denoiser path that does not exist: the argument errors come before any loading
@@ -110,6 +112,24 @@ def test_sample_writes_outputs(weights, capsys, tmp_path):
     with np.load(tmp_path / "s.npz") as z:
         assert z["joints"].shape == (2, 20, 24, 3)
     assert (tmp_path / "s.usda").is_file()
+
+
+def test_sample_passes_the_down_force_limit_to_the_projector(weights, capsys, monkeypatch):
+    import warp_physdiff.physdiff as physdiff_mod
+
+    seen = []
+
+    class Spy(physdiff_mod.PhysicsProjector):
+        def __init__(self, *a, **kw):
+            super().__init__(*a, **kw)
+            seen.append(self.env_config.wrench_down_force_limit)
+
+    monkeypatch.setattr(physdiff_mod, "PhysicsProjector", Spy)
+    for extra in (["--wrench-down-force-limit", "0"], []):
+        rc = main(["sample", "--weights", str(weights), "--action", "stand", "--length", "1", "--steps", "2",
+                   "--schedule", "end1", "--no-progress", *extra])
+        assert rc == 0 and "projections at steps [1]" in capsys.readouterr().out
+    assert seen == [0.0, None]
 
 
 def test_export_policy_matches_the_checkpoint(tmp_path, capsys):

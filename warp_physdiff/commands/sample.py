@@ -27,6 +27,9 @@ def register(sub) -> None:
     p.add_argument("--device", default="cpu", help="torch / simulator device (cpu, cuda)")
     p.add_argument("--weights", default="", help="denoiser .pt (default: the shipped weights)")
     p.add_argument("--policy", default="", help="imitation policy folder (default: the shipped one)")
+    p.add_argument("--wrench-down-force-limit", type=float, default=None, metavar="N",
+                   help="project with the downward residual root force bounded at N newtons (0: none; "
+                        "ProjectorConfig.wrench_down_force_limit; default: as the policy was trained)")
     p.add_argument("--out", default="", help="USD file to write (.usda/.usdc/.usd)")
     p.add_argument("--npz", default="", help="Motion batch .npz to write (joints (N, T, 24, 3), ...)")
     p.add_argument("--gif", default="", help="GIF to write (FILE_NN.gif per sample when several)")
@@ -38,6 +41,7 @@ def run(args: argparse.Namespace) -> int:
     import numpy as np
 
     from ..physdiff import PhysDiffConfig, PhysDiffSampler, ProjectionSchedule, check_output_path, metrics_table, save_result
+    from ..imitation.projector import ProjectorConfig
 
     # everything that can be checked without loading anything is checked first
     if args.text is not None and not args.text.strip():
@@ -48,6 +52,9 @@ def run(args: argparse.Namespace) -> int:
         raise ValueError(f"--length: expected a length > 0 seconds, got {args.length}")
     if args.num_samples < 1:
         raise ValueError(f"--num-samples: expected a positive integer, got {args.num_samples}")
+    down = args.wrench_down_force_limit
+    if down is not None and not (np.isfinite(down) and down >= 0):
+        raise ValueError(f"--wrench-down-force-limit: expected a force >= 0 newtons, got {down}")
     schedule = "none" if args.no_physics else args.schedule
     if args.steps < 1:
         raise ValueError(f"--steps: expected a positive integer, got {args.steps}")
@@ -56,7 +63,7 @@ def run(args: argparse.Namespace) -> int:
             "npz": args.npz and check_output_path(args.npz, "npz", "--npz"),
             "gif": args.gif and check_output_path(args.gif, "gif", "--gif")}
     cfg = PhysDiffConfig(schedule=schedule, num_inference_steps=args.steps, guidance_scale=args.guidance,
-                         progress=not args.no_progress)
+                         progress=not args.no_progress, projector=ProjectorConfig(wrench_down_force_limit=down))
     sampler = PhysDiffSampler.from_pretrained(args.weights or None, args.policy or None, device=args.device, config=cfg)
     n = args.num_samples
     texts = [args.text] * n if args.text is not None else None
