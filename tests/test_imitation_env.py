@@ -121,12 +121,14 @@ def test_failures_terminate_and_nonfinite_envs_never_leak(env):
     assert r[0].item() > 0.6
 
 
-def test_ppo_smoke_run_and_resume(tmp_path):
+@pytest.mark.parametrize("hard_share", [0.0, 0.5])
+def test_ppo_smoke_run_and_resume(tmp_path, hard_share):
     lib = MotionLibrary([_walk()])
     args = Args(seed=0, epochs=2, num_steps=4, update_epochs=2, minibatch_size=16, hidden=(32, 32), progress_bar=False)
 
     def make():
-        return ImitationEnv(lib, num_envs=8, config=ImitationEnvConfig(seed=1))
+        return ImitationEnv(lib, num_envs=8, config=ImitationEnvConfig(seed=1, hard_start_share=hard_share,
+                                                                       termination_distance=0.05))
 
     res = train(make(), args, run_dir=tmp_path / "run", extra={"env": make().config_dict()})
     assert res.epoch == 2 and res.checkpoint is not None
@@ -306,3 +308,101 @@ def test_down_wrench_limit_bounds_only_the_downward_force():
     d = dataclasses.asdict(ImitationEnvConfig())
     del d["wrench_down_force_limit"]
     assert ImitationEnvConfig.from_dict(d).wrench_down_force_limit is None
+
+
+def test_start_segments_cover_every_start_frame_once():
+    """Segments of up to 30 start frames per clip hold each (clip, start frame) exactly once;
+    ``of`` finds a start's segment and ``sample`` draws only from weighted segments, uniformly
+    over their frames."""
+    T = [40, 12, 75]  # start frames 39, 11, 74: segments 2 + 1 + 3
+    lib = MotionLibrary([_walk(T[0]), _still(T[1]), _walk(T[2], speed=0.5)])
+    seg = lib.start_segments(30)
+    assert seg.num_segments == 6
+    pairs = [(int(c), int(f) + k) for c, f, n in zip(seg.clip, seg.first, seg.count) for k in range(int(n))]
+    assert pairs == [(c, f) for c in range(3) for f in range(T[c] - 1)]
+    clip = torch.tensor([c for c, _ in pairs])
+    frame = torch.tensor([f for _, f in pairs])
+    s = seg.of(clip, frame)
+    assert torch.equal(seg.clip[s], clip) and bool(((frame >= seg.first[s]) & (frame < seg.first[s] + seg.count[s])).all())
+    # all the weight on segment 4 (clip 2, frames 30-59): every draw is there, each frame about as often
+    w = torch.zeros(6, dtype=torch.float64)
+    w[4] = 0.3
+    u = torch.rand(2, 30000, generator=torch.Generator().manual_seed(0))
+    c, f = seg.sample(w, u[0], u[1])
+    assert bool((c == 2).all()) and int(f.min()) == 30 and int(f.max()) == 59
+    hist = torch.bincount(f - 30, minlength=30).double()
+    assert float(hist.min()) > 800 and float(hist.max()) < 1200  # 1000 expected
+    # two weighted segments in the ratio of their weights
+    w[1] = 0.1
+    c, f = seg.sample(w, u[0], u[1])
+    assert abs(float((c == 0).double().mean()) - 0.25) < 0.02 and bool((f[c == 0] >= 30).all())
+    with pytest.raises(ValueError, match="segment_frames"):
+        lib.start_segments(0)
+
+
+def test_hard_starts_draw_from_the_segments_that_terminate():
+    """With ``hard_start_share`` 1, an episode that terminates counts for its start segment and the
+    envs reset after it start in that segment; the counts decay by the half-life, survive a
+    ``state_dict`` round trip, and a share of 0 draws exactly the uniform starts."""
+    lib = MotionLibrary([_walk(), _still()])  # 39 start frames each: segments [0-29], [30-38] per clip
+    cfg = ImitationEnvConfig(seed=3, hard_start_share=1.0, hard_start_half_life=10.0)
+    env = ImitationEnv(lib, num_envs=6, config=cfg)
+    S = env._segments.num_segments
+    assert S == 4 and env.segment_ends.shape == (S,)
+    env.reset_to(torch.tensor([0, 0, 1, 1, 1, 1]), torch.tensor([4, 4, 31, 31, 31, 31]))
+    env.state.torch().q[1, 0] += 1.0  # env 1 (clip 0, started at frame 4: segment 0) falls
+    _, _, term, trunc, _ = env.step(torch.zeros(6, 75))
+    assert term.tolist() == [False, True, False, False, False, False] and not bool(trunc.any())
+    assert env.segment_terminations.tolist() == [1.0, 0.0, 0.0, 0.0]
+    assert env.segment_ends.tolist() == [1.0, 0.0, 0.0, 0.0]
+    # env 1 starts again in segment 0 (the only one that terminated)
+    assert int(env.clip[1]) == 0 and 0 <= int(env.frame[1]) < 30 and int(env.episode_step[1]) == 0
+    torch.testing.assert_close(env.segment_termination_rate(), torch.tensor([0.5, 0.0, 0.0, 0.0], dtype=torch.float64))
+    # the next step decays the counts by 0.5 ** (1 / 10) and adds the new ends (none here)
+    saved = env.state_dict()
+    env.step(torch.zeros(6, 75))
+    torch.testing.assert_close(env.segment_terminations, torch.tensor([0.5 ** 0.1, 0, 0, 0], dtype=torch.float64))
+    env.load_state_dict(saved)
+    assert env.segment_terminations.tolist() == [1.0, 0.0, 0.0, 0.0]
+    del saved["segment_ends"], saved["segment_terminations"]  # a state saved without hard starts
+    env.load_state_dict(saved)
+    assert float(env.segment_ends.sum()) == 0.0
+    # nothing terminated yet: uniform starts; share 0 draws the same starts as the default config
+    fresh = ImitationEnv(lib, num_envs=6, config=cfg)
+    plain = ImitationEnv(lib, num_envs=6, config=ImitationEnvConfig(seed=3))
+    zero = ImitationEnv(lib, num_envs=6, config=ImitationEnvConfig(seed=3, hard_start_share=0.0))
+    for e in (fresh, plain, zero):
+        e.reset()
+    assert torch.equal(fresh.clip, plain.clip) and torch.equal(fresh.frame, plain.frame)
+    assert torch.equal(zero.clip, plain.clip) and torch.equal(zero.frame, plain.frame)
+    assert "segment_ends" not in plain.state_dict()
+    with pytest.raises(ValueError, match="hard_start_share is 0"):
+        plain.segment_termination_rate()
+
+
+@pytest.mark.parametrize("field,bad", [("hard_start_share", -0.1), ("hard_start_share", 1.5), ("hard_start_share", True),
+                                       ("hard_start_segment_frames", 0), ("hard_start_segment_frames", 2.5),
+                                       ("hard_start_half_life", 0.0)])
+def test_hard_start_config_is_checked(field, bad):
+    with pytest.raises(ValueError, match=f"ImitationEnvConfig.{field}"):
+        ImitationEnvConfig(**{field: bad})
+
+
+@pytest.mark.cuda
+def test_cuda_graphed_hard_starts_match_cpu():
+    """The graphed CUDA step counts the terminations and draws the hard starts as the eager CPU step."""
+    from conftest import cuda_available
+
+    if not cuda_available():
+        pytest.skip("no CUDA device")
+    cfg = ImitationEnvConfig(seed=3, hard_start_share=0.5)
+    envs = [ImitationEnv(MotionLibrary([_walk(), _still()], device=d), num_envs=6, config=cfg, device=d)
+            for d in ("cpu", "cuda:0")]
+    for k in range(6):
+        for e in envs:
+            if k % 2 == 0:
+                e.state.torch().q[:3, 0] += 1.0  # three envs fall every other step
+            e.step(torch.zeros(6, 75, device=e.device))
+    c, g = envs
+    torch.testing.assert_close(g.segment_terminations.cpu(), c.segment_terminations)
+    assert torch.equal(g.clip.cpu(), c.clip) and torch.equal(g.frame.cpu(), c.frame)

@@ -102,3 +102,15 @@ def test_train_imitation_cli_and_projection_from_its_checkpoint(tmp_path, capsys
                  "--num-steps", "4", "--minibatch-size", "32", "--epochs", "1", "--compact-checkpoints",
                  "--keep-checkpoints", "1", "--no-progress"]) == 0
     assert len(list((out2 / "checkpoints").glob("epoch_*"))) == 1
+    # failure-weighted starts: the flags reach the env config saved with the run (and its projector)
+    out3 = tmp_path / "run3"
+    assert main(["train-imitation", "--corpus", str(pack), "--out", str(out3), "--device", "cpu", "--num-envs", "8",
+                 "--num-steps", "4", "--minibatch-size", "32", "--epochs", "1", "--hard-start-share", "0.4",
+                 "--hard-start-half-life", "640", "--no-progress"]) == 0
+    cfg = PhysicsProjector(out3 / "checkpoints" / "epoch_000001").env_config
+    assert (cfg.hard_start_share, cfg.hard_start_half_life) == (0.4, 640.0)
+    capsys.readouterr()
+    assert main(["train-imitation", "--corpus", str(pack), "--out", str(tmp_path / "run4"), "--device", "cpu",
+                 "--hard-start-share", "2"]) == 2
+    assert "ImitationEnvConfig.hard_start_share: expected a number in [0, 1], got 2.0" in capsys.readouterr().err
+    assert not (tmp_path / "run4").exists()

@@ -52,6 +52,13 @@ def register(sub) -> None:
     p.add_argument("--wrench-down-force-limit", type=float, default=None, metavar="N",
                    help="bound of the downward residual root force [N] (ImitationEnvConfig.wrench_down_force_limit; "
                         "default: the force limit, 300 N; the upward bound stays the force limit)")
+    p.add_argument("--hard-start-share", type=float, default=0.0, metavar="X",
+                   help="share of episode starts drawn in proportion to the recent termination rate of their "
+                        "1 s start segment, the rest uniform (ImitationEnvConfig.hard_start_share; 0, the default, "
+                        "is off)")
+    p.add_argument("--hard-start-half-life", type=float, default=3200.0, metavar="STEPS",
+                   help="half-life of the segments' termination counts [env steps] "
+                        "(ImitationEnvConfig.hard_start_half_life; default 3200, 100 epochs of 32 steps)")
     p.add_argument("--graph-env-step", action=argparse.BooleanOptionalAction, default=True,
                    help="on CUDA, replay each env step as one CUDA graph (ImitationEnvConfig.cuda_graph_step; "
                         "on by default, --no-graph-env-step for the eager step)")
@@ -84,6 +91,8 @@ def run(a: argparse.Namespace) -> int:
                                                                                                  foot_skate_penalty=a.foot_skate_penalty),
                                                             wrench_horizontal_force_limit=a.wrench_horizontal_force_limit,
                                                             wrench_down_force_limit=a.wrench_down_force_limit,
+                                                            hard_start_share=a.hard_start_share,
+                                                            hard_start_half_life=a.hard_start_half_life,
                                                             cuda_graph_step=a.graph_env_step,
                                                             observation_kernel=a.observation_kernel),
                               split=a.split, max_clips=a.max_clips,

@@ -54,7 +54,7 @@ from ..kernels.observation import imitation_observation_warp
 from ..motion import rotations as rot
 from ..sim import Model, SimConfig, Simulator
 from .graph_step import GraphedStep
-from .library import MotionLibrary, ReferenceFrames
+from .library import MotionLibrary, ReferenceFrames, hash_uniform
 from .observation import imitation_observation, observation_dim
 from .reward import RewardConfig, imitation_reward
 
@@ -91,6 +91,17 @@ class ImitationEnvConfig:
     bound leaves them the friction of their own weight"""
     termination_distance: float = 0.5
     """terminate when the mean joint position error exceeds this [m]"""
+    hard_start_share: float = 0.0
+    """share of episode starts drawn in proportion to the recent termination rate of their start
+    segment (failure-weighted sampling of the motions the policy loses, in the spirit of PHC's hard
+    motion mining; ours); the rest are uniform over the library's start frames. 0 (the default):
+    every start uniform, the draws bit-identical to a config without the option. In [0, 1]"""
+    hard_start_segment_frames: int = 30
+    """length of the start segments whose termination rates weight the hard starts [frames at 30
+    fps]: an episode's end counts for the segment of its start frame"""
+    hard_start_half_life: float = 3200.0
+    """half-life of the segments' termination and episode counts [env steps] (each step multiplies
+    them by ``0.5 ** (1 / half_life)``; 3200 steps are 100 epochs of 32 steps)"""
     init_clearance: float = 0.005
     """height left between the lowest contact point and the ground at a reset [m]"""
     seed: int = 0
@@ -137,6 +148,15 @@ class ImitationEnvConfig:
         for name in ("wrench_force_limit", "wrench_torque_limit", "init_clearance"):
             if not getattr(self, name) >= 0:
                 raise ValueError(f"ImitationEnvConfig.{name}: expected a non-negative number, got {getattr(self, name)!r}")
+        h = self.hard_start_share
+        if not (isinstance(h, (int, float)) and not isinstance(h, bool) and 0.0 <= h <= 1.0):
+            raise ValueError(f"ImitationEnvConfig.hard_start_share: expected a number in [0, 1], got {h!r}")
+        n = self.hard_start_segment_frames
+        if not (isinstance(n, int) and not isinstance(n, bool) and n >= 1):
+            raise ValueError(f"ImitationEnvConfig.hard_start_segment_frames: expected a positive integer, got {n!r}")
+        if not (isinstance(self.hard_start_half_life, (int, float)) and self.hard_start_half_life > 0):
+            raise ValueError(f"ImitationEnvConfig.hard_start_half_life: expected a positive number of steps, "
+                             f"got {self.hard_start_half_life!r}")
         for name in ("wrench_horizontal_force_limit", "wrench_down_force_limit"):
             h = getattr(self, name)
             if h is not None and not (isinstance(h, (int, float)) and not isinstance(h, bool) and h >= 0):
@@ -201,6 +221,14 @@ class ImitationEnv:
         # the bounds of the negative side: the same but for the downward force
         fd = config.wrench_force_limit if config.wrench_down_force_limit is None else config.wrench_down_force_limit
         self._wrench_limit_neg = torch.tensor(wl[:2] + [fd] + wl[3:], device=dev, dtype=torch.float32)
+        # failure-weighted starts: per start segment, decayed counts of episode ends and terminations
+        self._hard = config.hard_start_share > 0
+        if self._hard:
+            self._segments = library.start_segments(config.hard_start_segment_frames)
+            S = self._segments.num_segments
+            self.segment_ends = torch.zeros(S, dtype=torch.float64, device=dev)
+            self.segment_terminations = torch.zeros(S, dtype=torch.float64, device=dev)
+            self._count_decay = 0.5 ** (1.0 / float(config.hard_start_half_life))
         # the graphed step (CUDA only; on CPU the option is ignored and step() runs eagerly)
         self._graphed = GraphedStep(self) if config.cuda_graph_step and dev.type == "cuda" else None
 
@@ -273,10 +301,34 @@ class ImitationEnv:
         # body poses and velocities from q, qd (the simulator's kinematics pass; no host sync)
         self.sim._kinematics(state)
 
+    def segment_termination_rate(self) -> torch.Tensor:
+        """Each start segment's recent termination rate ``[S]`` (float64): decayed terminations
+        over decayed episode ends + 1 (0 for a segment no episode has ended from); the weights of
+        the hard starts (``config.hard_start_share`` > 0 only)."""
+        if not self._hard:
+            raise ValueError("segment_termination_rate: the env has no hard starts (ImitationEnvConfig.hard_start_share is 0)")
+        return self.segment_terminations / (self.segment_ends + 1.0)
+
+    def _count_episode_ends(self, terminated: torch.Tensor, done: torch.Tensor) -> None:
+        """Decay the segments' counts by one step and add the episodes that ended now (``done``
+        ``[B]``), each to the segment of its start frame; in place (the graphed step replays it)."""
+        seg = self._segments.of(self.clip, self.frame - self.episode_step)
+        self.segment_ends.mul_(self._count_decay).index_add_(0, seg, done.to(torch.float64))
+        self.segment_terminations.mul_(self._count_decay).index_add_(0, seg, terminated.to(torch.float64))
+
     def _reset_mask(self, mask: torch.Tensor) -> None:
         """Start new episodes in envs ``mask`` (drawn for every env, selected by the mask)."""
         ep = self.episode_count + mask.to(torch.int64)
         clip, frame = self.library.sample_starts(self.config.seed, self.env_ids, ep)
+        if self._hard:
+            # a share of the starts from the segments the policy loses (uniform ones while none has)
+            rate = self.segment_termination_rate()
+            seed = self.config.seed
+            hard_clip, hard_frame = self._segments.sample(rate, hash_uniform(seed, self.env_ids, ep, stream=3),
+                                                          hash_uniform(seed, self.env_ids, ep, stream=4))
+            use = (hash_uniform(seed, self.env_ids, ep, stream=2) < self.config.hard_start_share) & (rate.sum() > 0)
+            clip = torch.where(use, hard_clip, clip)
+            frame = torch.where(use, hard_frame, frame)
         self.episode_count = ep
         self.reset_envs(mask, clip, frame, lift=True)
 
@@ -402,6 +454,11 @@ class ImitationEnv:
         obs, reward, terminated, truncated, info = self._step_no_reset(action, sim_graph)
         info["final_obs"] = obs
         done = terminated | truncated
+        if self._hard:
+            self._count_episode_ends(terminated, done)
+            rate = self.segment_termination_rate()
+            info["log"]["hard_segment_rate_max"] = rate.max().to(torch.float32)
+            info["log"]["hard_segments_above_10pct"] = (rate > 0.1).to(torch.float32).mean()
         self._reset_mask(done)
         obs = torch.where(done[:, None], self.observation(self.state), obs)
         return obs, reward, terminated, truncated, info
@@ -410,9 +467,13 @@ class ImitationEnv:
     def state_dict(self) -> dict:
         """Episode counters, references in use and the simulation state (``q``, ``qd``)."""
         t = self.state.torch()
-        return {"clip": self.clip.clone(), "frame": self.frame.clone(), "episode_step": self.episode_step.clone(),
-                "episode_count": self.episode_count.clone(), "q": t.q.clone(), "qd": t.qd.clone(),
-                "nonfinite": t.nonfinite.clone()}
+        s = {"clip": self.clip.clone(), "frame": self.frame.clone(), "episode_step": self.episode_step.clone(),
+             "episode_count": self.episode_count.clone(), "q": t.q.clone(), "qd": t.qd.clone(),
+             "nonfinite": t.nonfinite.clone()}
+        if self._hard:
+            s["segment_ends"] = self.segment_ends.clone()
+            s["segment_terminations"] = self.segment_terminations.clone()
+        return s
 
     def load_state_dict(self, s: dict) -> None:
         """Restore a :meth:`state_dict` (same number of envs)."""
@@ -423,6 +484,13 @@ class ImitationEnv:
         all_envs = torch.ones(self.num_envs, dtype=torch.bool, device=self.device)
         self._write_state(self.state, all_envs, s["q"].to(self.device), s["qd"].to(self.device))
         self.state.torch().nonfinite.copy_(s["nonfinite"].to(self.device))
+        if self._hard:
+            # a state saved without hard starts restarts their counts from 0
+            for k in ("segment_ends", "segment_terminations"):
+                v = s.get(k)
+                if v is not None and tuple(v.shape) != (self._segments.num_segments,):
+                    raise ValueError(f"state[{k!r}]: expected {self._segments.num_segments} segments, got {tuple(v.shape)}")
+                getattr(self, k).copy_(v.to(self.device, torch.float64) if v is not None else torch.zeros_like(getattr(self, k)))
 
     def config_dict(self) -> dict:
         """The env's settings as JSON-like data (saved with checkpoints)."""

@@ -37,7 +37,7 @@ from ..body import skeleton
 from ..motion import rotations as rot
 from ..motion.motion import Motion, forward_kinematics
 
-__all__ = ["ReferenceFrames", "MotionLibrary", "hash_uniform", "load_corpus_motions", "save_motion_pack",
+__all__ = ["ReferenceFrames", "StartSegments", "MotionLibrary", "hash_uniform", "load_corpus_motions", "save_motion_pack",
            "load_motion_pack"]
 
 _M32 = 0xFFFFFFFF
@@ -75,6 +75,45 @@ def hash_uniform(seed: int, env_ids: torch.Tensor, episode: torch.Tensor, stream
     h = _hash32(h ^ (k & _M32))
     h = _hash32(h ^ ((k >> 32) & _M32) ^ 0x165667B1)
     return (h >> 8).to(torch.float32) * (1.0 / 16777216.0)
+
+
+@dataclass
+class StartSegments:
+    """A library's start frames (every frame with a successor) in segments of up to
+    ``segment_frames`` consecutive start frames of one clip, ``S`` segments in clip order.
+
+    Attributes:
+        segment_frames: the segment length [frames].
+        clip: each segment's clip ``[S]`` (int64).
+        first: each segment's first start frame in its clip ``[S]``.
+        count: each segment's number of start frames ``[S]`` (>= 1).
+        clip_offset: each clip's first segment ``[num_clips]``.
+    """
+
+    segment_frames: int
+    clip: torch.Tensor
+    first: torch.Tensor
+    count: torch.Tensor
+    clip_offset: torch.Tensor
+
+    @property
+    def num_segments(self) -> int:
+        return int(self.clip.shape[0])
+
+    def of(self, clip: torch.Tensor, frame: torch.Tensor) -> torch.Tensor:
+        """The segment ``[k]`` holding start frame ``frame`` ``[k]`` of ``clip`` ``[k]``."""
+        return self.clip_offset[clip] + torch.div(frame, self.segment_frames, rounding_mode="floor")
+
+    def sample(self, weight: torch.Tensor, u_segment: torch.Tensor, u_frame: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
+        """(clip ``[k]``, start frame ``[k]``): a segment drawn in proportion to ``weight`` ``[S]``
+        (non-negative, not all 0) by the uniforms ``u_segment`` ``[k]``, a start frame uniform in
+        it by ``u_frame`` ``[k]``. No host synchronisation."""
+        cum = torch.cumsum(weight.to(torch.float64), 0)
+        target = u_segment.to(torch.float64) * cum[-1]
+        seg = torch.searchsorted(cum, target, right=True).clamp_(max=self.num_segments - 1)
+        count = self.count[seg]
+        off = torch.minimum((u_frame.to(torch.float64) * count).to(torch.int64), count - 1)
+        return self.clip[seg], self.first[seg] + off
 
 
 @dataclass
@@ -418,6 +457,25 @@ class MotionLibrary:
         clip = torch.searchsorted(self._start_cum, j, right=True)
         before = torch.where(clip > 0, self._start_cum[(clip - 1).clamp_min(0)], torch.zeros_like(j))
         return clip, j - before
+
+    def start_segments(self, segment_frames: int) -> "StartSegments":
+        """The library's start frames cut into segments of ``segment_frames`` consecutive start
+        frames per clip (each clip's last segment may be shorter): the units of failure-weighted
+        episode sampling (:class:`StartSegments`)."""
+        if not (isinstance(segment_frames, (int, np.integer)) and not isinstance(segment_frames, bool) and segment_frames >= 1):
+            raise ValueError(f"segment_frames: expected a positive integer, got {segment_frames!r}")
+        L = int(segment_frames)
+        starts = (self.clip_length - 1).cpu().numpy()
+        per_clip = (starts + L - 1) // L
+        clip = np.repeat(np.arange(len(starts)), per_clip)
+        index = np.arange(int(per_clip.sum())) - np.repeat(np.cumsum(per_clip) - per_clip, per_clip)
+        first = index * L
+        count = np.minimum(L, starts[clip] - first)
+        offset = np.concatenate([[0], np.cumsum(per_clip)[:-1]])
+        dev = self.device
+        return StartSegments(segment_frames=L, clip=torch.as_tensor(clip, device=dev),
+                             first=torch.as_tensor(first, device=dev), count=torch.as_tensor(count, device=dev),
+                             clip_offset=torch.as_tensor(offset, device=dev))
 
     def global_frame(self, clip: torch.Tensor, frame: torch.Tensor) -> torch.Tensor:
         """Global frame index ``[k]`` of (clip, frame), frames clamped to the clip's last."""
