@@ -2,7 +2,8 @@
 
 Samples kinematic motions for test conditions (as ``physdiff_experiments.py`` draws them), projects
 each once (post-processing x1, :meth:`PhysDiffSampler.project_features`), and scores, besides the
-kinematic set K and the projected set P, the hybrids that take one feature group
+kinematic set K and the projected set P, the set K takes through the projection's geometry
+alone (features -> joints -> IK -> features, no simulation), the hybrids that take one feature group
 (``humanml3d.FEATURE_SLICES``: root rotation / linear velocity, root height, joint positions
 ``ric``, rotations ``rot6d``, joint velocities ``local_vel``, foot contacts) from the other set:
 ``P with K's g`` and ``K with P's g``. The sets are paired (the same motions, frame for frame),
@@ -31,7 +32,7 @@ from warp_physdiff.metrics.evaluation import ProtocolConfig, action_to_motion_sc
 from warp_physdiff.metrics.evaluator import Evaluator
 from warp_physdiff.motion.humanml3d import FEATURE_SLICES
 from warp_physdiff.diffusion.pipeline import MotionGenerator
-from warp_physdiff.physdiff import PhysDiffConfig, PhysDiffSampler
+from warp_physdiff.physdiff import PhysDiffConfig, PhysDiffSampler, features_to_ik_motions, motions_to_features
 
 
 def _experiments_module():
@@ -106,12 +107,24 @@ def main() -> None:
             return action_to_motion_scores(ev, ref, fs, r, proto)
         return text_to_motion_scores(ev, ref, fs, r, proto, with_multimodality=False)
 
-    names = ["K (kinematic)", "P (projected once)"]
+    through_ik = "K through IK and features, no simulation"
+    names = ["K (kinematic)", "P (projected once)", through_ik]
     names += [f"P with K's {g}" for g in FEATURE_SLICES] + [f"K with P's {g}" for g in FEATURE_SLICES]
     names += ["P with K's root_rot_vel, first frame only", "P with K's root_rot_vel, frames 1.. only"]
     table: dict[str, list[float]] = {n: [] for n in names}
-    yaw: dict[str, list[tuple[float, float]]] = {"captured test clips": [], "K (kinematic)": [], "P (projected once)": []}
+    yaw: dict[str, list[tuple[float, float]]] = {"captured test clips": [], "K (kinematic)": [], "P (projected once)": [],
+                                                 through_ik: []}
     real = [np.asarray(ref.features[i][:f], np.float32) for i, f in zip(idx, frames)]
+
+    def through_ik_features(feats):
+        """``feats`` through the projection's geometry alone: features -> joints -> IK rotations
+        (the motions the policy is given) -> features, as project_features turns them."""
+        kin = features_to_ik_motions(feats, sampler.fps, proj.body.offsets, sampler.config.sole_offset, sampler.config.ik,
+                                     extend=1, keep_rotations=sampler.config.keep_rotations)
+        return [np.asarray(f, np.float32) for f in motions_to_features(kin, [len(f) for f in feats])]
+
+    real_ik = "captured test clips through IK and features"
+    yaw[real_ik] = [yaw_rate_statistics(through_ik_features([r.astype(np.float64) for r in real]))]
     t0 = time.perf_counter()
     for rep in range(args.repeats):
         seed = args.seed + 1000 * rep
@@ -125,7 +138,8 @@ def main() -> None:
         for a in range(0, len(K), args.batch):
             _, new, _, _ = sampler.project_features(K[a:a + args.batch])
             P += [np.asarray(f, np.float32) for f in new]
-        sets = {"K (kinematic)": K, "P (projected once)": P}
+        KI = through_ik_features(K)  # the projection's geometry without its simulation
+        sets = {"K (kinematic)": K, "P (projected once)": P, through_ik: KI}
         for g, sl in FEATURE_SLICES.items():
             sets[f"P with K's {g}"] = swap(P, K, sl)
             sets[f"K with P's {g}"] = swap(K, P, sl)
@@ -135,7 +149,7 @@ def main() -> None:
         sets["P with K's root_rot_vel, frames 1.. only"] = swap(P, K, FEATURE_SLICES["root_rot_vel"], slice(1, None))
         for n in names:
             table[n].append(float(score(sets[n], rep)[key]))
-        for n, m in (("captured test clips", real), ("K (kinematic)", K), ("P (projected once)", P)):
+        for n, m in (("captured test clips", real), ("K (kinematic)", K), ("P (projected once)", P), (through_ik, KI)):
             yaw[n].append(yaw_rate_statistics(m))
         print(f"  repeat {rep + 1}/{args.repeats} done at {time.perf_counter() - t0:.0f} s", flush=True)
     k = float(np.mean(table["K (kinematic)"]))

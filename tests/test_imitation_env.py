@@ -389,20 +389,29 @@ def test_hard_start_config_is_checked(field, bad):
 
 
 @pytest.mark.cuda
-def test_cuda_graphed_hard_starts_match_cpu():
-    """The graphed CUDA step counts the terminations and draws the hard starts as the eager CPU step."""
+def test_cuda_graphed_hard_starts_match_eager():
+    """The graphed CUDA step counts the terminations and draws the hard starts as the eager CUDA
+    step does, and as the CPU step where Warp has its CPU backend."""
     from conftest import cuda_available
 
     if not cuda_available():
         pytest.skip("no CUDA device")
     cfg = ImitationEnvConfig(seed=3, hard_start_share=0.5)
-    envs = [ImitationEnv(MotionLibrary([_walk(), _still()], device=d), num_envs=6, config=cfg, device=d)
-            for d in ("cpu", "cuda:0")]
+    runs = [("cuda:0", cfg), ("cuda:0", dataclasses.replace(cfg, cuda_graph_step=False))]
+    try:
+        ImitationEnv(MotionLibrary([_still()], device="cpu"), num_envs=1, config=cfg, device="cpu").step(torch.zeros(1, 75))
+        runs.append(("cpu", cfg))
+    except Exception:  # Warp without its CPU compiler: compare graphed with eager CUDA only
+        pass
+    envs = [ImitationEnv(MotionLibrary([_walk(), _still()], device=d), num_envs=6, config=c, device=d) for d, c in runs]
+    assert envs[0]._graphed is not None and envs[1]._graphed is None
     for k in range(6):
         for e in envs:
             if k % 2 == 0:
                 e.state.torch().q[:3, 0] += 1.0  # three envs fall every other step
             e.step(torch.zeros(6, 75, device=e.device))
-    c, g = envs
-    torch.testing.assert_close(g.segment_terminations.cpu(), c.segment_terminations)
-    assert torch.equal(g.clip.cpu(), c.clip) and torch.equal(g.frame.cpu(), c.frame)
+    g = envs[0]
+    assert g.segment_terminations.sum() > 0
+    for r in envs[1:]:
+        torch.testing.assert_close(g.segment_terminations.cpu(), r.segment_terminations.cpu())
+        assert torch.equal(g.clip.cpu(), r.clip.cpu()) and torch.equal(g.frame.cpu(), r.frame.cpu())

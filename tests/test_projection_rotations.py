@@ -202,3 +202,25 @@ def test_projector_down_force_limit_reaches_the_tracking_env(monkeypatch):
     for bad in (-5.0, "0", True):
         with pytest.raises(ValueError, match="ProjectorConfig.wrench_down_force_limit"):
             ProjectorConfig(wrench_down_force_limit=bad)
+
+
+def test_conversion_chain_recomputes_the_first_yaw_rate_from_the_first_frames_joints():
+    """Features whose first frame's joints face away from their heading (as the denoiser's do, by
+    about 0.02 rad: benchmarks/RESULTS.md, "Which feature groups carry the FID change of one
+    projection") come back from features -> IK -> features with the first frame's yaw rate
+    changed: the recomputed features follow the joints, not the generated yaw rate."""
+    m = _twisted_motion(T=30)
+    feats, _ = humanml3d.motion_to_features(m)
+    ric = humanml3d.FEATURE_SLICES["ric"]
+    col = humanml3d.FEATURE_SLICES["root_rot_vel"].start
+    bad = feats.copy()
+    delta = 0.03  # the first frame's joints turned by 0.03 rad about the vertical through the root
+    p = bad[0, ric].reshape(-1, 3).copy()
+    c, s = np.cos(delta), np.sin(delta)
+    bad[0, ric] = np.stack([c * p[:, 0] + s * p[:, 2], p[:, 1], -s * p[:, 0] + c * p[:, 2]], -1).reshape(-1)
+    back = features_to_ik_motions([bad], 20.0, default_body().offsets, 0.0, extend=1, keep_rotations=True)[0]
+    f2, _ = humanml3d.motion_to_features(back)
+    # the first row's yaw rate follows the turned joints (part of the turn: the second frame's
+    # facing is smoothed over 20 frames, frame 0 among them); the later rows barely change
+    assert 0.2 * delta < abs(f2[0, col] - bad[0, col]) < delta
+    assert np.abs(f2[1:, col] - bad[1:, col]).max() < 0.05 * delta
