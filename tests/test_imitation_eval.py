@@ -170,6 +170,21 @@ def test_eval_imitation_command_rows_apart_and_both_settings(tmp_path, capsys):
     assert all(c["success"] == (c["failures"] == 0) for c in clips)
 
 
+def test_evaluate_imitation_defaults_to_the_shipped_policy_and_none_is_zero_actions(tmp_path):
+    """The Python API scores what ``eval-imitation`` scores by default (the shipped policy); zero
+    actions (no residual wrench) only when asked for with None."""
+    from warp_physdiff.imitation.evaluation import evaluate_imitation
+    from warp_physdiff.imitation.export import load_policy as load_policy_folder, SHIPPED_POLICY
+
+    corpus = _corpus(tmp_path)
+    shipped = evaluate_imitation(corpus, "test")
+    assert shipped.info["policy"] == SHIPPED_POLICY.name
+    assert shipped.info["epoch"] == load_policy_folder(SHIPPED_POLICY)[2].get("epoch")
+    assert shipped.tracking.residual_force.max() > 0.0
+    zero = evaluate_imitation(corpus, "test", policy=None)
+    assert zero.info["policy"] is None and float(np.abs(zero.tracking.residual_force).max()) == 0.0
+
+
 # ------------------------------------------------------------------------------ bad input
 def test_bad_references_get_clear_errors(tmp_path, capsys):
     with pytest.raises(ValueError, match="at least 3 frames"):

@@ -37,6 +37,7 @@ from ..metrics.physics import PhysicsMetrics, physics_metrics
 from ..motion.motion import Motion
 from ..policy import ActorCritic
 from .env import ACT_DIM, ImitationEnvConfig
+from .export import SHIPPED_POLICY
 from .tracking import SIM_FPS, track_clips
 
 __all__ = [
@@ -381,11 +382,15 @@ def corpus_clips(corpus: str | Path, split: str, max_clips: int | None = None, i
     return clips
 
 
-def evaluate_imitation(corpus: str | Path, split: str = "test", policy: ActorCritic | str | Path | None = None,
+def evaluate_imitation(corpus: str | Path, split: str = "test", policy: ActorCritic | str | Path | None = SHIPPED_POLICY,
                        device: str = "cpu", config: ImitationEvalConfig = ImitationEvalConfig(),
                        max_clips: int | None = None, include_mirrored: bool = False,
                        body: BodySpec | None = None) -> SplitEvaluation:
-    """Imitate every clip of a corpus split at once and score it (tracking and physics metrics)."""
+    """Imitate every clip of a corpus split at once and score it (tracking and physics metrics).
+
+    ``policy``: an :class:`ActorCritic`, a policy folder (exported, PPO checkpoint or run; default:
+    the shipped policy, as ``warp-physdiff eval-imitation``) or None for zero actions (a baseline).
+    """
     import time
 
     body = body or default_body()
