@@ -76,6 +76,16 @@ def test_sample_refuses_unwritable_output(weights, capsys, tmp_path):
     assert rc == 2 and "--gif: expected a file name ending in .gif" in _err(capsys)
 
 
+def test_sample_refuses_a_folder_that_takes_no_files_before_sampling(weights, capsys):
+    """/proc passes the permission check for root yet takes no new files: refused up front (the
+    sampling would otherwise run and fail at writing)."""
+    if not os.path.isdir("/proc/self"):
+        pytest.skip("needs Linux's /proc")
+    rc = main(["sample", "--weights", str(weights), "--action", "stand", "--out", "/proc/no-such-folder/a.usda"])
+    err = _err(capsys)
+    assert rc == 2 and "--out: cannot write" in err and "does not take new files" in err
+
+
 def test_sample_refuses_read_only_folder(weights, capsys, tmp_path):
     ro = tmp_path / "ro"
     ro.mkdir()

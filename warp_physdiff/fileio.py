@@ -1,4 +1,5 @@
-"""Atomic file writes: a file appears complete under its name or not at all."""
+"""Output files: checked before any work (:func:`check_writable_file`) and written atomically
+(:func:`atomic_path`: a file appears complete under its name or not at all)."""
 
 from __future__ import annotations
 
@@ -8,7 +9,7 @@ import tempfile
 from pathlib import Path
 from typing import Iterator
 
-__all__ = ["atomic_path"]
+__all__ = ["atomic_path", "check_writable_file"]
 
 
 @contextlib.contextmanager
@@ -34,3 +35,34 @@ def atomic_path(path: str | os.PathLike, suffix: str | None = None) -> Iterator[
         if os.path.exists(tmp):
             os.remove(tmp)
         raise
+
+
+def check_writable_file(path: str | os.PathLike, suffixes: tuple[str, ...], name: str) -> Path:
+    """``path`` as a Path after checking, before any work, that a file of one of ``suffixes`` can
+    be written there (its missing folders created); ``name`` (the argument, e.g. '--out') is
+    named in the ``ValueError``. Nothing is left behind: the nearest existing folder is probed
+    with a temporary file (removed at once), which also catches what permission bits do not
+    tell (a read-only or virtual file system, or running as root)."""
+    p = Path(path)
+    if p.suffix.lower() not in suffixes:
+        raise ValueError(f"{name}: expected a file name ending in {' or '.join(suffixes)}, got {str(p)!r}")
+    if p.is_dir():
+        raise ValueError(f"{name}: {str(p)!r} is a directory; expected a file name")
+    if p.exists():
+        if not os.access(p, os.W_OK):
+            raise ValueError(f"{name}: {str(p)!r} exists and is not writable")
+        return p
+    anc = p.parent
+    while not anc.exists() and anc != anc.parent:
+        anc = anc.parent
+    if not anc.is_dir():
+        raise ValueError(f"{name}: cannot create {str(p)!r}: {str(anc)!r} is not a directory")
+    if not os.access(anc, os.W_OK | os.X_OK):
+        raise ValueError(f"{name}: cannot write {str(p)!r}: directory {str(anc)!r} is not writable")
+    try:
+        with tempfile.TemporaryFile(dir=anc):
+            pass
+    except OSError as exc:
+        raise ValueError(f"{name}: cannot write {str(p)!r}: directory {str(anc)!r} does not take new files "
+                         f"({exc.strerror})") from None
+    return p

@@ -638,25 +638,11 @@ OUTPUT_SUFFIXES = {"usd": (".usda", ".usdc", ".usd"), "npz": (".npz",), "gif": (
 
 def check_output_path(path: str | Path, kind: str, name: str) -> Path:
     """``path`` as a Path after checking that it can be written as a ``kind`` file ('usd', 'npz',
-    'gif'); ``name`` (e.g. '--out') is named in the ``ValueError``. Nothing is created."""
-    import os
+    'gif'); ``name`` (e.g. '--out') is named in the ``ValueError``. Nothing is left behind
+    (:func:`warp_physdiff.fileio.check_writable_file`)."""
+    from .fileio import check_writable_file
 
-    suffixes = OUTPUT_SUFFIXES[kind]
-    p = Path(path)
-    if p.suffix.lower() not in suffixes:
-        raise ValueError(f"{name}: expected a file name ending in {' or '.join(suffixes)}, got {str(p)!r}")
-    if p.is_dir():
-        raise ValueError(f"{name}: {str(p)!r} is a directory; expected a file name")
-    if p.exists() and not os.access(p, os.W_OK):
-        raise ValueError(f"{name}: {str(p)!r} exists and is not writable")
-    anc = p.parent
-    while not anc.exists() and anc != anc.parent:
-        anc = anc.parent
-    if not anc.is_dir():
-        raise ValueError(f"{name}: cannot create {str(p)!r}: {str(anc)!r} is not a directory")
-    if not os.access(anc, os.W_OK | os.X_OK):
-        raise ValueError(f"{name}: cannot write {str(p)!r}: directory {str(anc)!r} is not writable")
-    return p
+    return check_writable_file(path, OUTPUT_SUFFIXES[kind], name)
 
 
 def save_result(result: SampleResult, usd: str | Path | None = None, npz: str | Path | None = None,

@@ -173,9 +173,9 @@ class _Scene:
 
 
 def _check_path(path, suffix: str) -> Path:
-    path = Path(path)
-    if path.suffix.lower() != suffix:
-        raise ValueError(f"path: expected a file name ending in {suffix}, got {str(path)!r}")
+    from ..fileio import check_writable_file
+
+    path = check_writable_file(path, (suffix,), "path")
     path.parent.mkdir(parents=True, exist_ok=True)
     return path
 

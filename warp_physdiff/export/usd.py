@@ -32,7 +32,7 @@ from ..body import skeleton
 from ..body.geometry import Geom, GeomType
 from ..body.spec import BodySpec, default_body
 from ..motion import rotations as rot
-from ..fileio import atomic_path
+from ..fileio import atomic_path, check_writable_file
 from ..motion.motion import Motion
 
 __all__ = ["UsdExportOptions", "export_usd", "geom_mesh", "USD_SUFFIXES"]
@@ -96,19 +96,7 @@ def geom_mesh(g: Geom, sections: int = 16) -> tuple[np.ndarray, np.ndarray]:
 
 def _check_path(path: Path) -> None:
     """Raise ValueError unless ``path`` has a USD suffix and can be created (nothing is written)."""
-    if path.suffix.lower() not in USD_SUFFIXES:
-        raise ValueError(f"path: expected a file name ending in one of {USD_SUFFIXES}, got {str(path)!r}")
-    if path.is_dir():
-        raise ValueError(f"path: {str(path)!r} is a directory; expected a file name")
-    if path.exists() and not os.access(path, os.W_OK):
-        raise ValueError(f"path: {str(path)!r} exists and is not writable")
-    anc = path.parent
-    while not anc.exists():
-        anc = anc.parent
-    if not anc.is_dir():
-        raise ValueError(f"path: cannot create {str(path)!r}: {str(anc)!r} is not a directory")
-    if not os.access(anc, os.W_OK | os.X_OK):
-        raise ValueError(f"path: cannot write {str(path)!r}: directory {str(anc)!r} is not writable")
+    check_writable_file(path, USD_SUFFIXES, "path")
 
 
 def _check_motions(motions) -> list[Motion]:

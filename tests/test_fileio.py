@@ -1,0 +1,51 @@
+"""Output files (CPU, no data): the up-front writability check and atomic writes."""
+
+from __future__ import annotations
+
+import os
+
+import pytest
+
+from warp_physdiff.fileio import atomic_path, check_writable_file
+
+
+def test_check_writable_file_accepts_new_and_existing_files_and_leaves_nothing(tmp_path):
+    assert check_writable_file(tmp_path / "a" / "b" / "x.npz", (".npz",), "--npz") == tmp_path / "a" / "b" / "x.npz"
+    (tmp_path / "y.npz").write_text("")
+    assert check_writable_file(tmp_path / "y.npz", (".npz",), "--npz") == tmp_path / "y.npz"
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["y.npz"]  # no folder made, no probe left
+
+
+@pytest.mark.parametrize("make, rel, message", [
+    (None, "x.txt", "--out: expected a file name ending in .usda or .usd"),
+    ("dir", "d.usda", "is a directory; expected a file name"),
+    ("file", "f/x.usda", "cannot create"),
+])
+def test_check_writable_file_names_the_argument(tmp_path, make, rel, message):
+    if make == "dir":
+        (tmp_path / rel).mkdir()
+    elif make == "file":
+        (tmp_path / "f").write_text("")
+    with pytest.raises(ValueError, match="^--out: ") as e:
+        check_writable_file(tmp_path / rel, (".usda", ".usd"), "--out")
+    assert message in str(e.value)
+
+
+def test_check_writable_file_probes_what_permission_bits_do_not_tell():
+    if not os.path.isdir("/proc/self"):
+        pytest.skip("needs Linux's /proc")
+    with pytest.raises(ValueError, match="does not take new files"):
+        check_writable_file("/proc/no-such-folder/x.gif", (".gif",), "--gif")
+
+
+def test_atomic_path_keeps_the_old_file_when_the_block_fails(tmp_path):
+    target = tmp_path / "out.txt"
+    target.write_text("old")
+    with pytest.raises(RuntimeError):
+        with atomic_path(target) as tmp:
+            tmp.write_text("half")
+            raise RuntimeError("writer failed")
+    assert target.read_text() == "old" and sorted(p.name for p in tmp_path.iterdir()) == ["out.txt"]
+    with atomic_path(target) as tmp:
+        tmp.write_text("new")
+    assert target.read_text() == "new" and sorted(p.name for p in tmp_path.iterdir()) == ["out.txt"]
