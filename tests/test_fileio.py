@@ -49,3 +49,33 @@ def test_atomic_path_keeps_the_old_file_when_the_block_fails(tmp_path):
     with atomic_path(target) as tmp:
         tmp.write_text("new")
     assert target.read_text() == "new" and sorted(p.name for p in tmp_path.iterdir()) == ["out.txt"]
+
+
+def test_check_writable_folder(tmp_path):
+    from warp_physdiff.fileio import check_writable_folder
+
+    assert check_writable_folder(tmp_path / "new" / "sub", "--out") == tmp_path / "new" / "sub"
+    assert check_writable_folder(tmp_path, "--out") == tmp_path
+    assert list(tmp_path.iterdir()) == []
+    (tmp_path / "f").write_text("")
+    with pytest.raises(ValueError, match="--out: .* exists and is not a folder"):
+        check_writable_folder(tmp_path / "f", "--out")
+    with pytest.raises(ValueError, match="--out: cannot create"):
+        check_writable_folder(tmp_path / "f" / "sub", "--out")
+
+
+@pytest.mark.parametrize("argv", [
+    ["imitate", "--motion", "no-such-motion.npz", "--out", "/proc/no-such-folder/sim.npz"],
+    ["imitate", "--motion", "no-such-motion.npz", "--out", "sim.txt"],
+    ["sample-diffusion", "--text", "a person walks", "--out", "/proc/no-such-folder"],
+])
+def test_commands_refuse_unwritable_outputs_before_any_work(argv, capsys):
+    """The output is checked before the inputs are read or a model loaded (the motion named
+    here does not exist: a later check would report that instead)."""
+    from warp_physdiff.cli import main
+
+    if argv[-1].startswith("/proc") and not os.path.isdir("/proc/self"):
+        pytest.skip("needs Linux's /proc")
+    assert main(argv) == 2
+    err = capsys.readouterr().err
+    assert "--out: " in err and "no-such-motion" not in err

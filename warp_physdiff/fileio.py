@@ -9,7 +9,7 @@ import tempfile
 from pathlib import Path
 from typing import Iterator
 
-__all__ = ["atomic_path", "check_writable_file"]
+__all__ = ["atomic_path", "check_writable_file", "check_writable_folder"]
 
 
 @contextlib.contextmanager
@@ -52,17 +52,35 @@ def check_writable_file(path: str | os.PathLike, suffixes: tuple[str, ...], name
         if not os.access(p, os.W_OK):
             raise ValueError(f"{name}: {str(p)!r} exists and is not writable")
         return p
+    _check_creatable(p, name)
+    return p
+
+
+def check_writable_folder(path: str | os.PathLike, name: str) -> Path:
+    """``path`` as a Path after checking, before any work, that it is a folder files can be
+    written into, or can be created as one; ``name`` is named in the ``ValueError``. Nothing is
+    left behind (the probe of :func:`check_writable_file`)."""
+    p = Path(path)
+    if p.exists() and not p.is_dir():
+        raise ValueError(f"{name}: {str(p)!r} exists and is not a folder")
+    _check_creatable(p / "probe", name, shown=p)
+    return p
+
+
+def _check_creatable(p: Path, name: str, shown: Path | None = None) -> None:
+    """Raise ValueError unless a new file ``p`` can be made: its nearest existing folder accepts
+    a temporary file (missing folders below it are made by the writer)."""
+    shown = p if shown is None else shown
     anc = p.parent
     while not anc.exists() and anc != anc.parent:
         anc = anc.parent
     if not anc.is_dir():
-        raise ValueError(f"{name}: cannot create {str(p)!r}: {str(anc)!r} is not a directory")
+        raise ValueError(f"{name}: cannot create {str(shown)!r}: {str(anc)!r} is not a directory")
     if not os.access(anc, os.W_OK | os.X_OK):
-        raise ValueError(f"{name}: cannot write {str(p)!r}: directory {str(anc)!r} is not writable")
+        raise ValueError(f"{name}: cannot write {str(shown)!r}: directory {str(anc)!r} is not writable")
     try:
         with tempfile.TemporaryFile(dir=anc):
             pass
     except OSError as exc:
-        raise ValueError(f"{name}: cannot write {str(p)!r}: directory {str(anc)!r} does not take new files "
+        raise ValueError(f"{name}: cannot write {str(shown)!r}: directory {str(anc)!r} does not take new files "
                          f"({exc.strerror})") from None
-    return p

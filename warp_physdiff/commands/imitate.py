@@ -41,6 +41,9 @@ def run(a: argparse.Namespace) -> int:
 
     from ..imitation.evaluation import ImitationEvalConfig, imitate, load_motion_file, result_metrics, save_imitation
 
+    from ..fileio import check_writable_file
+
+    check_writable_file(a.out, (".npz",), "--out")
     if a.device == "cpu":
         torch.set_num_threads(1)  # small tensor ops are much faster on one thread
     motion = load_motion_file(a.motion)

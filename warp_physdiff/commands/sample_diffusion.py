@@ -32,7 +32,9 @@ def run(args: argparse.Namespace) -> int:
     import numpy as np
 
     from ..diffusion.pipeline import MotionGenerator
+    from ..fileio import check_writable_folder
 
+    check_writable_folder(args.out, "--out")
     if not args.text and not args.action:
         raise ValueError("--text/--action: give at least one prompt")
     if args.text and args.action:
