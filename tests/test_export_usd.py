@@ -183,4 +183,4 @@ def test_cli_export_usd(tmp_path, capsys):
     xf = UsdGeom.Xformable(stage.GetPrimAtPath("/World/b1")).ComputeLocalToWorldTransform(Usd.TimeCode(0))
     np.testing.assert_allclose(np.array(xf.ExtractTranslation()), [0.0, 4.0, 0.0])
     assert main(["export-usd", str(tmp_path / "one.npz"), "--out", str(tmp_path / "x.obj")]) == 2
-    assert "path" in capsys.readouterr().err
+    assert "--out: expected a file name ending in .usda" in capsys.readouterr().err

@@ -64,18 +64,33 @@ def test_check_writable_folder(tmp_path):
         check_writable_folder(tmp_path / "f" / "sub", "--out")
 
 
+X = "/proc/no-such-folder"
+
+
 @pytest.mark.parametrize("argv", [
-    ["imitate", "--motion", "no-such-motion.npz", "--out", "/proc/no-such-folder/sim.npz"],
-    ["imitate", "--motion", "no-such-motion.npz", "--out", "sim.txt"],
-    ["sample-diffusion", "--text", "a person walks", "--out", "/proc/no-such-folder"],
+    ["imitate", "--motion", "missing-input.npz", "--out", f"{X}/sim.npz"],
+    ["imitate", "--motion", "missing-input.npz", "--out", "sim.txt"],
+    ["sample-diffusion", "--text", "a person walks", "--out", X],
+    ["eval-imitation", "--corpus", "missing-input", "--json", f"{X}/rows.json"],
+    ["evaluate", "--corpus", "missing-input", "--json", f"{X}/tables.json"],
+    ["export-mjcf", "--out", f"{X}/humanoid.xml"],
+    ["export-policy", "--run", "missing-input", "--out", f"{X}/policy"],
+    ["export-usd", "missing-input.npz", "--out", f"{X}/m.usda"],
+    ["pack-diffusion-data", "--corpus", "missing-input", "--out", f"{X}/d.npz"],
+    ["pack-motions", "--corpus", "missing-input", "--split", "test", "--out", f"{X}/m.npz"],
+    ["prepare-data", "--out", f"{X}/corpus", "--bandai", "missing-input.tar.xz"],
+    ["render", "missing-input.npz", "--out", f"{X}/m.gif"],
+    ["train-diffusion", "--corpus", "missing-input", "--out", f"{X}/run"],
+    ["train-evaluator", "--corpus", "missing-input", "--out", f"{X}/evaluator"],
+    ["train-imitation", "--corpus", "missing-input", "--out", f"{X}/run", "--device", "cpu"],
 ])
 def test_commands_refuse_unwritable_outputs_before_any_work(argv, capsys):
-    """The output is checked before the inputs are read or a model loaded (the motion named
-    here does not exist: a later check would report that instead)."""
+    """Every command checks where it will write before it reads its inputs or loads a model (the
+    inputs named here do not exist: a later check would report those instead)."""
     from warp_physdiff.cli import main
 
-    if argv[-1].startswith("/proc") and not os.path.isdir("/proc/self"):
+    if X in " ".join(argv) and not os.path.isdir("/proc/self"):
         pytest.skip("needs Linux's /proc")
     assert main(argv) == 2
     err = capsys.readouterr().err
-    assert "--out: " in err and "no-such-motion" not in err
+    assert ("--out: " in err or "--json: " in err) and "missing-input" not in err

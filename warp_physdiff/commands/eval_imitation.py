@@ -33,8 +33,11 @@ def run(a: argparse.Namespace) -> int:
     import torch
 
     from ..imitation.evaluation import ImitationEvalConfig, evaluate_imitation, format_tables
+    from ..fileio import check_writable_file
     from .imitate import policy_argument
 
+    if a.json:
+        check_writable_file(a.json, (".json",), "--json")
     if a.device == "cpu":
         torch.set_num_threads(1)  # small tensor ops are much faster on one thread
     policy = policy_argument(a.policy)

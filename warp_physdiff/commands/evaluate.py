@@ -34,8 +34,11 @@ def run(args: argparse.Namespace) -> int:
 
     from ..metrics.data import load_corpus_features, load_normalization
     from ..metrics.evaluation import ProtocolConfig, evaluate_tables, load_generated
+    from ..fileio import check_writable_file
     from ..metrics.evaluator import Evaluator
 
+    if args.json:
+        check_writable_file(args.json, (".json",), "--json")
     if args.threads < 1:
         raise ValueError(f"--threads: expected a positive integer, got {args.threads}")
     torch.set_num_threads(args.threads)

@@ -31,7 +31,9 @@ def register(sub) -> None:
 def run(args: argparse.Namespace) -> int:
     from ..body.mjcf import to_mjcf
     from ..body.spec import BodyParams, build_body
+    from ..fileio import check_writable_file
 
+    check_writable_file(args.out, (".xml",), "--out")
     if args.betas is not None and args.smpl_model is None:
         raise ValueError("--betas: needs --smpl-model")
     params = BodyParams(scale=args.scale)

@@ -25,8 +25,10 @@ def register(sub) -> None:
 def run(args: argparse.Namespace) -> int:
     from pathlib import Path
 
+    from ..fileio import check_writable_folder
     from ..imitation.export import export_networks, export_policy
 
+    check_writable_folder(args.out, "--out")
     if args.networks:
         if args.dtype != "float32":
             raise ValueError("dtype: --networks keeps the checkpoint's float32 weights; leave --dtype out")

@@ -24,8 +24,11 @@ def register(sub) -> None:
 
 def run(args: argparse.Namespace) -> int:
     from ..export.usd import UsdExportOptions, export_usd
+    from ..export.usd import USD_SUFFIXES
+    from ..fileio import check_writable_file
     from ..motion.motion import load_motions
 
+    check_writable_file(args.out, USD_SUFFIXES, "--out")
     motions = [m for path in args.motions for m in load_motions(path)]
     out = export_usd(motions, args.out, UsdExportOptions(spacing=args.spacing, meshes=not args.no_meshes))
     print(f"wrote {len(motions)} motion(s) to {out}")

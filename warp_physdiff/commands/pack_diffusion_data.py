@@ -24,9 +24,9 @@ def run(args: argparse.Namespace) -> int:
     import numpy as np
 
     from ..diffusion.data import load_corpus, pack_corpus
+    from ..fileio import check_writable_file
 
-    if not args.out.endswith(".npz"):
-        raise ValueError(f"--out: expected a path ending in .npz, got {args.out!r}")
+    check_writable_file(args.out, (".npz",), "--out")
     splits = tuple(s.strip() for s in args.splits.split(",") if s.strip())
     path = pack_corpus(args.corpus, args.out, splits, args.quantize)
     for split in splits:

@@ -18,8 +18,10 @@ def register(sub) -> None:
 
 
 def run(a: argparse.Namespace) -> int:
+    from ..fileio import check_writable_file
     from ..imitation.library import load_corpus_motions, save_motion_pack
 
+    check_writable_file(a.out, (".npz",), "--out")
     motions = load_corpus_motions(a.corpus, a.split, a.max_clips, exclude_mirrored=a.exclude_mirrored)
     path = save_motion_pack(motions, a.out)
     frames = sum(m.num_frames for m in motions)

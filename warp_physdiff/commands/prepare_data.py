@@ -52,6 +52,9 @@ def _raise_exit(signum, frame):
 
 
 def run(args: argparse.Namespace) -> int:
+    from ..fileio import check_writable_folder
+
+    check_writable_folder(args.out, "--out")
     bandai, deepmimic = args.bandai, args.deepmimic
     if args.bvh_dir is None:
         if bandai is None and not args.no_bandai:

@@ -24,8 +24,10 @@ def register(sub) -> None:
 
 def run(args: argparse.Namespace) -> int:
     from ..export.render import RenderConfig, render_frame, render_gif
+    from ..fileio import check_writable_file
     from ..motion.motion import load_motions
 
+    check_writable_file(args.out, (".gif", ".png"), "--out")
     motions = load_motions(args.motion)
     if not 0 <= args.sample < len(motions):
         raise ValueError(f"--sample: expected an index in [0, {len(motions)}), got {args.sample}")

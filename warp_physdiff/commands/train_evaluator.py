@@ -24,6 +24,7 @@ def run(args: argparse.Namespace) -> int:
 
     import torch
 
+    from ..fileio import check_writable_folder
     from ..metrics.evaluator import TrainEvaluatorConfig, default_evaluator_dir, train_evaluator_on_corpus
 
     if args.threads < 1:
@@ -33,6 +34,7 @@ def run(args: argparse.Namespace) -> int:
     if args.epochs is not None:
         cfg.epochs = args.epochs
     out = args.out if args.out is not None else default_evaluator_dir()
+    check_writable_folder(out, "--out")
     ev = train_evaluator_on_corpus(args.corpus, out, train_config=cfg)
     print(json.dumps(ev.info, indent=1))
     print(f"saved evaluator to {out}")

@@ -77,8 +77,10 @@ def run(a: argparse.Namespace) -> int:
     from ..imitation.env import ImitationEnvConfig
     from ..imitation.reward import RewardConfig
     from ..imitation.training import train_imitation
+    from ..fileio import check_writable_folder
     from ..policy import init_distributed, shutdown_distributed
 
+    check_writable_folder(a.out, "--out")
     args = Args(seed=a.seed, epochs=a.epochs, num_steps=a.num_steps, minibatch_size=a.minibatch_size,
                 policy_lr=a.policy_lr, value_lr=a.value_lr, checkpoint_every=a.checkpoint_every,
                 keep_checkpoints=a.keep_checkpoints, compact_checkpoints=a.compact_checkpoints,
