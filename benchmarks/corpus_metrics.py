@@ -1,12 +1,18 @@
 """Physics metrics of a prepared corpus's own motions: the "real motion" row of every table.
 
 Usage:
-    python benchmarks/corpus_metrics.py --corpus DIR [--split test] [--limit N]
+    python benchmarks/corpus_metrics.py --corpus DIR [--split test] [--limit N] [--ground-by-clip SOURCE]
 
 Reads DIR/index.json and DIR/motions/<id>.npz (written by `warp-physdiff prepare-data`),
 computes Penetrate, Float, Skate and Phys-Err [mm] at 20 fps on the default humanoid's
 collision geometry (rules in docs/metrics.md), and prints markdown tables: by split, by source,
 and the whole corpus. Mirrored clips are included (they are motions of the corpus too).
+
+``--ground-by-clip SOURCE`` adds, for that source's unmirrored clips, where each clip's ground
+came from: retargeting shifts a clip vertically so that the 10th percentile over frames of its
+lowest collision point is at z = 0 (``RetargetConfig.ground_percentile``); the table gives the
+body group (feet, hands, other) lowest in most of the frames at or below that percentile, and
+the median height of the lowest foot and hand points over the clip, besides its metrics.
 """
 
 from __future__ import annotations
@@ -20,8 +26,33 @@ from pathlib import Path
 import numpy as np
 from tqdm import tqdm
 
+from warp_physdiff.body import skeleton
+from warp_physdiff.body.geometry import default_geoms
 from warp_physdiff.metrics.physics import PhysicsMetrics, PhysicsMetricsConfig, physics_metrics
 from warp_physdiff.motion.motion import Motion
+from warp_physdiff.motion.retarget import RetargetConfig, lowest_point
+
+_N = {n: i for i, n in enumerate(skeleton.SMPL_JOINT_NAMES)}
+GROUND_GROUPS = {"feet": ("L_Ankle", "L_Foot", "R_Ankle", "R_Foot"),
+                 "hands": ("L_Wrist", "L_Hand", "R_Wrist", "R_Hand")}
+"""Body groups of the ground diagnostic (every other body is "other")."""
+
+
+def ground_sources(motion: Motion, percentile: float = RetargetConfig.ground_percentile) -> dict:
+    """Where a clip's ground came from: per body group (feet, hands, other) the per-frame lowest
+    collision point [m] (T,); the group lowest in most frames at or below the clip's
+    ``percentile`` of the overall lowest point; the median lowest feet and hand heights [m]."""
+    geoms = default_geoms()
+    groups = {g: [x for x in geoms if skeleton.SMPL_JOINT_NAMES[x.body] in names] for g, names in GROUND_GROUPS.items()}
+    named = {x.body for gs in groups.values() for x in gs}
+    groups["other"] = [x for x in geoms if x.body not in named]
+    low = {g: lowest_point(motion, gs) for g, gs in groups.items()}
+    overall = np.min(np.stack(list(low.values())), 0)
+    sel = overall <= np.percentile(overall, percentile)
+    which = np.argmin(np.stack([low[g][sel] for g in low]), 0)
+    names = list(low)
+    setter = names[int(np.bincount(which, minlength=len(names)).argmax())]
+    return {"setter": setter, "feet_median": float(np.median(low["feet"])), "hands_median": float(np.median(low["hands"]))}
 
 COLUMNS = ("Penetrate", "Float", "Skate", "Phys-Err", "Float (all frames)", "Flight frames", "Contact pairs")
 
@@ -42,6 +73,8 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--split", default=None, help="only this split (train, val or test)")
     ap.add_argument("--limit", type=int, default=None, help="only the first N clips (a quick look)")
     ap.add_argument("--no-flight-rule", action="store_true", help="count Float in flight phases too")
+    ap.add_argument("--ground-by-clip", default=None, metavar="SOURCE",
+                    help="per-clip ground diagnostic for this source's unmirrored clips (e.g. deepmimic)")
     args = ap.parse_args(argv)
 
     root = Path(args.corpus)
@@ -72,6 +105,20 @@ def main(argv: list[str] | None = None) -> int:
     print(table(rows))
     worst = np.argsort(-allm.phys_err)[:5]
     print("\nlargest Phys-Err clips: " + ", ".join(f"{clips[i]['id']} ({allm.phys_err[i]:.1f})" for i in worst))
+    if args.ground_by_clip:
+        sel = [i for i, c in enumerate(clips) if c["source"] == args.ground_by_clip and not c.get("mirrored")]
+        if not sel:
+            print(f"--ground-by-clip: no unmirrored clips of source {args.ground_by_clip!r} selected", file=sys.stderr)
+            return 2
+        print(f"\n{args.ground_by_clip}: where each clip's ground came from (heights in mm)\n")
+        print("| clip | split | ground set by | lowest foot point, median | lowest hand point, median | Penetrate | Float | Skate | Phys-Err |")
+        print("|---|---|---|---:|---:|---:|---:|---:|---:|")
+        for i in sel:
+            g = ground_sources(Motion.load(root / clips[i]["motion"]))
+            m = results[i]
+            print(f"| {clips[i]['id']} | {clips[i]['split']} | {g['setter']} | {1000 * g['feet_median']:.0f} | "
+                  f"{1000 * g['hands_median']:.0f} | {m.penetrate[0]:.1f} | {m.floating[0]:.1f} | {m.skate[0]:.1f} | "
+                  f"{m.phys_err[0]:.1f} |")
     return 0
 
 
