@@ -94,3 +94,4 @@ def test_commands_refuse_unwritable_outputs_before_any_work(argv, capsys):
     assert main(argv) == 2
     err = capsys.readouterr().err
     assert ("--out: " in err or "--json: " in err) and "missing-input" not in err
+

@@ -43,7 +43,10 @@ def run(args: argparse.Namespace) -> int:
     from ..physdiff import PhysDiffConfig, PhysDiffSampler, ProjectionSchedule, check_output_path, metrics_table, save_result
     from ..imitation.projector import ProjectorConfig
 
+    from ..devices import check_torch_device
+
     # everything that can be checked without loading anything is checked first
+    check_torch_device(args.device, "--device")
     if args.text is not None and not args.text.strip():
         raise ValueError("--text: empty prompt; describe the motion in words")
     if args.action is not None and not args.action.strip():

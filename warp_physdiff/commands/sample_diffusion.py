@@ -34,7 +34,10 @@ def run(args: argparse.Namespace) -> int:
     from ..diffusion.pipeline import MotionGenerator
     from ..fileio import check_writable_folder
 
+    from ..devices import check_torch_device
+
     check_writable_folder(args.out, "--out")
+    check_torch_device(args.device, "--device")
     if not args.text and not args.action:
         raise ValueError("--text/--action: give at least one prompt")
     if args.text and args.action:

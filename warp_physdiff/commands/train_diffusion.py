@@ -54,7 +54,11 @@ def run(args: argparse.Namespace) -> int:
     from ..diffusion.train import TrainConfig, train_denoiser
     from ..fileio import check_writable_folder
 
+    from ..devices import check_torch_device
+
     check_writable_folder(args.out, "--out")
+    if args.device != "auto":
+        check_torch_device(args.device, "--device")
     cfg = TrainConfig(
         corpus=args.corpus, out=args.out, steps=args.steps, batch_size=args.batch_size, lr=args.lr,
         warmup_steps=args.warmup_steps, ema_decay=args.ema_decay, cpu_threads=args.threads, max_minutes=args.max_minutes, ckpt_every=args.ckpt_every,
