@@ -29,3 +29,16 @@ def test_commands_refuse_unknown_devices_before_loading(argv, capsys, tmp_path, 
     err = capsys.readouterr().err
     assert "--device: expected 'cpu', 'cuda' or 'cuda:N', got 'gpu'" in err and "missing-input" not in err
     assert list(tmp_path.iterdir()) == []
+
+
+def test_warp_device_names_the_problem():
+    import warp as wp
+
+    from warp_physdiff.devices import warp_device
+
+    assert str(warp_device("cpu")) == "cpu"
+    with pytest.raises(ValueError, match="^device: expected a Warp device such as 'cpu' or 'cuda:0', got 'gpu'"):
+        warp_device("gpu")
+    if not wp.is_cuda_available():
+        with pytest.raises(ValueError, match="^device: 'cuda:0' asked for, but Warp finds no CUDA device"):
+            warp_device("cuda:0")

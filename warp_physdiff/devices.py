@@ -2,7 +2,7 @@
 
 from __future__ import annotations
 
-__all__ = ["check_torch_device"]
+__all__ = ["check_torch_device", "warp_device"]
 
 
 def check_torch_device(device: str, name: str = "--device") -> str:
@@ -24,3 +24,19 @@ def check_torch_device(device: str, name: str = "--device") -> str:
     elif d.type != "cpu" or d.index is not None:
         raise ValueError(f"{name}: expected 'cpu', 'cuda' or 'cuda:N', got {device!r}")
     return device
+
+
+def warp_device(device, name: str = "device"):
+    """The Warp device ``device`` names ('cpu', 'cuda', 'cuda:N' or a ``wp.Device``), Warp
+    initialised; a ``ValueError`` naming ``name`` says what is wrong (an unknown name, or no
+    CUDA device on this machine)."""
+    import warp as wp
+
+    wp.init()
+    try:
+        return wp.get_device(device)
+    except Exception as exc:
+        if str(device).startswith("cuda") and not wp.is_cuda_available():
+            raise ValueError(f"{name}: {device!r} asked for, but Warp finds no CUDA device on this machine; "
+                             "use 'cpu'") from None
+        raise ValueError(f"{name}: expected a Warp device such as 'cpu' or 'cuda:0', got {device!r} ({exc})") from None

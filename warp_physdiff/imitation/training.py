@@ -20,11 +20,9 @@ def torch_device(device: str) -> torch.device:
     """The torch device of a Warp device name ("cpu", "cuda", "cuda:0")."""
     import warp as wp
 
-    wp.init()
-    try:
-        return torch.device(wp.device_to_torch(wp.get_device(device)))
-    except Exception as exc:
-        raise ValueError(f"device: expected a Warp device such as 'cpu' or 'cuda:0', got {device!r} ({exc})") from None
+    from ..devices import warp_device
+
+    return torch.device(wp.device_to_torch(warp_device(device)))
 
 
 def train_imitation(corpus: str | Path, out: str | Path, device: str = "cuda:0", num_envs: int = 8192,

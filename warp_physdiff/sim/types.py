@@ -271,11 +271,9 @@ class Model:
             raise ValueError(f"config: expected a SimConfig, got {type(config).__name__}")
         if not (isinstance(num_envs, (int, np.integer)) and num_envs >= 1):
             raise ValueError(f"num_envs: expected an integer >= 1, got {num_envs!r}")
-        wp.init()
-        try:
-            dev = wp.get_device(device)
-        except Exception as exc:
-            raise ValueError(f"device: expected a Warp device such as 'cpu' or 'cuda:0', got {device!r} ({exc})") from None
+        from ..devices import warp_device
+
+        dev = warp_device(device)
         order = depth_first_order(spec.parents)
         inv = np.argsort(order)
         nb = len(order)
