@@ -168,6 +168,12 @@ def test_eval_imitation_command_rows_apart_and_both_settings(tmp_path, capsys):
     clips = rows[0]["clips"]
     assert [c["id"] for c in clips] == ["w", "s"] and [c["frames"] for c in clips] == [20, 12]
     assert all(c["success"] == (c["failures"] == 0) for c in clips)
+    for r, setting in zip(rows, ("on", "off")):
+        lost = [c for c in r["clips"] if not c["success"]]
+        line = f"residual {setting}: {len(lost)} of 2 clips lost"
+        assert (line in text) == bool(lost)
+        for c in lost:
+            assert f"{c['id']} ({c['failures']})" in text
 
 
 def test_evaluate_imitation_defaults_to_the_shipped_policy_and_none_is_zero_actions(tmp_path):
@@ -183,6 +189,27 @@ def test_evaluate_imitation_defaults_to_the_shipped_policy_and_none_is_zero_acti
     assert shipped.tracking.residual_force.max() > 0.0
     zero = evaluate_imitation(corpus, "test", policy=None)
     assert zero.info["policy"] is None and float(np.abs(zero.tracking.residual_force).max()) == 0.0
+
+
+def test_eval_imitation_command_lists_the_clips_it_loses(tmp_path, capsys):
+    """A reference that teleports 1.5 m up mid-clip cannot be followed: the command names it with
+    its resets; a clip it follows is not named."""
+    corpus = tmp_path / "corpus"
+    (corpus / "motions").mkdir(parents=True)
+    jump = _still(T=30)
+    jump.root_pos[15:, 2] += 1.5
+    clips = []
+    for cid, m in (("teleport", jump), ("calm", _still(T=30))):
+        m.save(corpus / "motions" / f"{cid}.npz")
+        clips.append({"id": cid, "source": "bandai-namco-2", "split": "test", "content": "stand", "style": None,
+                      "mirrored": False, "mirror_of": None, "num_frames": m.num_frames, "captions": [],
+                      "motion": f"motions/{cid}.npz"})
+    (corpus / "index.json").write_text(json.dumps({"version": 1, "fps": 30, "clips": clips}))
+    assert main(["eval-imitation", "--corpus", str(corpus), "--split", "test", "--policy", "zero"]) == 0
+    text = capsys.readouterr().out
+    line = [ln for ln in text.splitlines() if "clips lost" in ln]
+    assert len(line) == 1 and line[0].startswith("residual on: 1 of 2 clips lost (resets onto the reference): teleport (")
+    assert "calm" not in line[0]
 
 
 # ------------------------------------------------------------------------------ bad input

@@ -49,6 +49,13 @@ def run(a: argparse.Namespace) -> int:
     print(f"policy {info['policy']} (epoch {info['epoch']}), device {a.device}, split {a.split}, "
           f"wall {sum(e.info['wall_s'] for e in evals):.0f} s")
     print(format_tables(evals))
+    for e in evals:
+        lost = [c for c in e.per_clip() if not c["success"]]
+        if lost:
+            shown = ", ".join(f"{c['id']} ({c['failures']})" for c in lost[:20])
+            more = f", and {len(lost) - 20} more (--json lists every clip)" if len(lost) > 20 else ""
+            print(f"\nresidual {'on' if e.residual else 'off'}: {len(lost)} of {len(e.clips)} clips lost "
+                  f"(resets onto the reference): {shown}{more}")
     if a.json:
         out = [{"split": e.split, "residual": e.residual, "info": e.info, "rows": e.rows(), "clips": e.per_clip()} for e in evals]
         with open(a.json, "w") as f:
