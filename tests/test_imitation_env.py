@@ -388,6 +388,42 @@ def test_hard_start_config_is_checked(field, bad):
         ImitationEnvConfig(**{field: bad})
 
 
+def test_hard_starts_leave_the_excluded_clips_out():
+    """Both clips' first segments terminate; with the walk excluded every hard start (share 1)
+    goes to the still clip's segment (the walk keeps its counts, which are logged), and the
+    other way round."""
+    lib = MotionLibrary([_walk(), _still()])
+    cfg = ImitationEnvConfig(seed=3, hard_start_share=1.0, hard_start_exclude=("wal*",))
+    env = ImitationEnv(lib, num_envs=6, config=cfg)
+    env.reset_to(torch.tensor([0, 0, 1, 1, 1, 1]), torch.tensor([4, 4, 4, 4, 31, 31]))
+    env.state.torch().q[[1, 2], 0] += 1.0  # env 1 (walk, segment 0) and env 2 (still, segment 2) fall
+    _, _, term, _, _ = env.step(torch.zeros(6, 75))
+    assert term.tolist() == [False, True, True, False, False, False]
+    assert env.segment_terminations.tolist() == [1.0, 0.0, 1.0, 0.0]
+    for e in (1, 2):  # both restart in the still clip's first segment
+        assert int(env.clip[e]) == 1 and 0 <= int(env.frame[e]) < 30
+    other = ImitationEnv(lib, num_envs=6, config=dataclasses.replace(cfg, hard_start_exclude=("still",)))
+    other.reset_to(torch.tensor([0, 0, 1, 1, 1, 1]), torch.tensor([4, 4, 4, 4, 31, 31]))
+    other.state.torch().q[[1, 2], 0] += 1.0
+    other.step(torch.zeros(6, 75))
+    for e in (1, 2):  # the still clip excluded: both restart in the walk's first segment
+        assert int(other.clip[e]) == 0 and 0 <= int(other.frame[e]) < 30
+    with pytest.raises(ValueError, match="ImitationEnvConfig.hard_start_exclude: 'run' matches no clip"):
+        ImitationEnv(lib, num_envs=2, config=dataclasses.replace(cfg, hard_start_exclude=("run",)))
+
+
+@pytest.mark.parametrize("kw, message", [
+    ({"hard_start_share": 0.5, "hard_start_exclude": "walk"}, "expected a tuple of clip names or patterns"),
+    ({"hard_start_share": 0.5, "hard_start_exclude": ("",)}, "expected a tuple of clip names or patterns"),
+    ({"hard_start_exclude": ("walk",)}, "needs hard_start_share > 0"),
+])
+def test_hard_start_exclude_is_checked(kw, message):
+    with pytest.raises(ValueError, match="ImitationEnvConfig.hard_start_exclude") as e:
+        ImitationEnvConfig(**kw)
+    assert message in str(e.value)
+    assert ImitationEnvConfig(hard_start_share=0.5, hard_start_exclude=["walk"]).hard_start_exclude == ("walk",)
+
+
 @pytest.mark.cuda
 def test_cuda_graphed_hard_starts_match_eager():
     """The graphed CUDA step counts the terminations and draws the hard starts as the eager CUDA

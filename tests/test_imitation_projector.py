@@ -106,9 +106,14 @@ def test_train_imitation_cli_and_projection_from_its_checkpoint(tmp_path, capsys
     out3 = tmp_path / "run3"
     assert main(["train-imitation", "--corpus", str(pack), "--out", str(out3), "--device", "cpu", "--num-envs", "8",
                  "--num-steps", "4", "--minibatch-size", "32", "--epochs", "1", "--hard-start-share", "0.4",
-                 "--hard-start-half-life", "640", "--no-progress"]) == 0
+                 "--hard-start-half-life", "640", "--hard-start-exclude", "still", "--no-progress"]) == 0
     cfg = PhysicsProjector(out3 / "checkpoints" / "epoch_000001").env_config
-    assert (cfg.hard_start_share, cfg.hard_start_half_life) == (0.4, 640.0)
+    assert (cfg.hard_start_share, cfg.hard_start_half_life, cfg.hard_start_exclude) == (0.4, 640.0, ("still",))
+    capsys.readouterr()
+    assert main(["train-imitation", "--corpus", str(pack), "--out", str(tmp_path / "run5"), "--device", "cpu",
+                 "--num-envs", "8", "--num-steps", "4", "--minibatch-size", "32", "--epochs", "1",
+                 "--hard-start-share", "0.4", "--hard-start-exclude", "deepmimic_*", "--no-progress"]) == 2
+    assert "ImitationEnvConfig.hard_start_exclude: 'deepmimic_*' matches no clip of the library" in capsys.readouterr().err
     capsys.readouterr()
     assert main(["train-imitation", "--corpus", str(pack), "--out", str(tmp_path / "run4"), "--device", "cpu",
                  "--hard-start-share", "2"]) == 2

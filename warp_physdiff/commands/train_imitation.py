@@ -59,6 +59,9 @@ def register(sub) -> None:
     p.add_argument("--hard-start-half-life", type=float, default=3200.0, metavar="STEPS",
                    help="half-life of the segments' termination counts [env steps] "
                         "(ImitationEnvConfig.hard_start_half_life; default 3200, 100 epochs of 32 steps)")
+    p.add_argument("--hard-start-exclude", nargs="+", default=[], metavar="CLIP",
+                   help="clip names or shell patterns the hard starts never draw from, e.g. 'deepmimic_getup-*' "
+                        "(ImitationEnvConfig.hard_start_exclude; their uniform starts stay)")
     p.add_argument("--graph-env-step", action=argparse.BooleanOptionalAction, default=True,
                    help="on CUDA, replay each env step as one CUDA graph (ImitationEnvConfig.cuda_graph_step; "
                         "on by default, --no-graph-env-step for the eager step)")
@@ -95,6 +98,7 @@ def run(a: argparse.Namespace) -> int:
                                                             wrench_down_force_limit=a.wrench_down_force_limit,
                                                             hard_start_share=a.hard_start_share,
                                                             hard_start_half_life=a.hard_start_half_life,
+                                                            hard_start_exclude=tuple(a.hard_start_exclude),
                                                             cuda_graph_step=a.graph_env_step,
                                                             observation_kernel=a.observation_kernel),
                               split=a.split, max_clips=a.max_clips,

@@ -42,6 +42,7 @@ env goes through :meth:`ImitationEnv.observation`.
 from __future__ import annotations
 
 import dataclasses
+import fnmatch
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -102,6 +103,10 @@ class ImitationEnvConfig:
     hard_start_half_life: float = 3200.0
     """half-life of the segments' termination and episode counts [env steps] (each step multiplies
     them by ``0.5 ** (1 / half_life)``; 3200 steps are 100 epochs of 32 steps)"""
+    hard_start_exclude: tuple[str, ...] = ()
+    """clips the hard starts never draw from (their uniform starts stay): names or shell-style
+    patterns (``fnmatch``, e.g. ``"deepmimic_getup-*"``), each matching at least one clip of the
+    library; for references no body can follow, which would otherwise take the hard starts"""
     init_clearance: float = 0.005
     """height left between the lowest contact point and the ground at a reset [m]"""
     seed: int = 0
@@ -154,6 +159,15 @@ class ImitationEnvConfig:
         n = self.hard_start_segment_frames
         if not (isinstance(n, int) and not isinstance(n, bool) and n >= 1):
             raise ValueError(f"ImitationEnvConfig.hard_start_segment_frames: expected a positive integer, got {n!r}")
+        ex = self.hard_start_exclude
+        if isinstance(ex, list):  # a config read back from JSON
+            ex = tuple(ex)
+            object.__setattr__(self, "hard_start_exclude", ex)
+        if not (isinstance(ex, tuple) and all(isinstance(x, str) and x for x in ex)):
+            raise ValueError(f"ImitationEnvConfig.hard_start_exclude: expected a tuple of clip names or patterns, got {ex!r}")
+        if ex and not self.hard_start_share > 0:
+            raise ValueError("ImitationEnvConfig.hard_start_exclude: leaves clips out of the hard starts; "
+                             "it needs hard_start_share > 0")
         if not (isinstance(self.hard_start_half_life, (int, float)) and self.hard_start_half_life > 0):
             raise ValueError(f"ImitationEnvConfig.hard_start_half_life: expected a positive number of steps, "
                              f"got {self.hard_start_half_life!r}")
@@ -229,6 +243,14 @@ class ImitationEnv:
             self.segment_ends = torch.zeros(S, dtype=torch.float64, device=dev)
             self.segment_terminations = torch.zeros(S, dtype=torch.float64, device=dev)
             self._count_decay = 0.5 ** (1.0 / float(config.hard_start_half_life))
+            # 0 for the segments of the clips the hard starts leave out, 1 elsewhere
+            keep = np.ones(len(library.names), dtype=np.float64)
+            for pattern in config.hard_start_exclude:
+                hit = [i for i, n in enumerate(library.names) if fnmatch.fnmatchcase(n, pattern)]
+                if not hit:
+                    raise ValueError(f"ImitationEnvConfig.hard_start_exclude: {pattern!r} matches no clip of the library")
+                keep[hit] = 0.0
+            self._hard_keep = torch.as_tensor(keep, device=dev)[self._segments.clip]
         # the graphed step (CUDA only; on CPU the option is ignored and step() runs eagerly)
         self._graphed = GraphedStep(self) if config.cuda_graph_step and dev.type == "cuda" else None
 
@@ -322,7 +344,7 @@ class ImitationEnv:
         clip, frame = self.library.sample_starts(self.config.seed, self.env_ids, ep)
         if self._hard:
             # a share of the starts from the segments the policy loses (uniform ones while none has)
-            rate = self.segment_termination_rate()
+            rate = self.segment_termination_rate() * self._hard_keep
             seed = self.config.seed
             hard_clip, hard_frame = self._segments.sample(rate, hash_uniform(seed, self.env_ids, ep, stream=3),
                                                           hash_uniform(seed, self.env_ids, ep, stream=4))
