@@ -38,7 +38,7 @@ def clip_failures(motions, policy, num_envs: int, steps: int, seed: int = 1, dev
     with torch.no_grad():
         for _ in range(steps):
             obs = env.step(model.act(obs, deterministic=False, generator=gen))[0]
-    seg = env._segments
+    seg = env.start_segments
     terms, ends = env.segment_terminations.cpu().numpy(), env.segment_ends.cpu().numpy()
     rows = {}
     for s in np.flatnonzero(terms > 0):

@@ -347,8 +347,9 @@ def test_hard_starts_draw_from_the_segments_that_terminate():
     lib = MotionLibrary([_walk(), _still()])  # 39 start frames each: segments [0-29], [30-38] per clip
     cfg = ImitationEnvConfig(seed=3, hard_start_share=1.0, hard_start_half_life=10.0)
     env = ImitationEnv(lib, num_envs=6, config=cfg)
-    S = env._segments.num_segments
+    S = env.start_segments.num_segments
     assert S == 4 and env.segment_ends.shape == (S,)
+    assert env.start_segments.clip.tolist() == [0, 0, 1, 1] and env.start_segments.first.tolist() == [0, 30, 0, 30]
     env.reset_to(torch.tensor([0, 0, 1, 1, 1, 1]), torch.tensor([4, 4, 31, 31, 31, 31]))
     env.state.torch().q[1, 0] += 1.0  # env 1 (clip 0, started at frame 4: segment 0) falls
     _, _, term, trunc, _ = env.step(torch.zeros(6, 75))

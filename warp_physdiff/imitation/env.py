@@ -323,6 +323,15 @@ class ImitationEnv:
         # body poses and velocities from q, qd (the simulator's kinematics pass; no host sync)
         self.sim._kinematics(state)
 
+    @property
+    def start_segments(self):
+        """The library's start segments the hard starts count in (:class:`StartSegments`;
+        ``config.hard_start_share`` > 0 only): ``clip[s]``, ``first[s]`` map segment ``s`` of
+        :attr:`segment_ends` / :attr:`segment_terminations` to its clip and first start frame."""
+        if not self._hard:
+            raise ValueError("start_segments: the env has no hard starts (ImitationEnvConfig.hard_start_share is 0)")
+        return self._segments
+
     def segment_termination_rate(self) -> torch.Tensor:
         """Each start segment's recent termination rate ``[S]`` (float64): decayed terminations
         over decayed episode ends + 1 (0 for a segment no episode has ended from); the weights of
