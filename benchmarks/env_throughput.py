@@ -7,6 +7,7 @@ Usage::
     python benchmarks/env_throughput.py --with-policy            # include the policy's forward pass
     python benchmarks/env_throughput.py --device cuda:0 --graph-step  # eager vs one-graph step
     python benchmarks/env_throughput.py --observation-kernel     # the observation in one Warp launch
+    python benchmarks/env_throughput.py --hard-start-share 0.2   # uniform vs failure-weighted starts
 
 Without ``--corpus`` the references are synthetic strides (the same shapes as a corpus). Each
 measurement runs ``--warmup`` steps (Warp compilation, CUDA graph capture), then times
@@ -15,7 +16,10 @@ before reading the clock. With ``--graph-step``, every CUDA measurement is made 
 eager step and with the whole step replayed as one CUDA graph (``ImitationEnvConfig.
 cuda_graph_step``; its first call and the captures of its two graphs fall in the warm-up, which
 is then at least 3 steps); on CPU the option does nothing and is not repeated. With
-``--observation-kernel`` every measurement uses ``ImitationEnvConfig.observation_kernel``.
+``--observation-kernel`` every measurement uses ``ImitationEnvConfig.observation_kernel``. With
+``--hard-start-share X`` every measurement is made at share 0 and at X
+(``ImitationEnvConfig.hard_start_share``: the segment counts updated each step, the hard draws
+at each reset).
 """
 
 from __future__ import annotations
@@ -53,13 +57,14 @@ def synthetic_motions(n: int = 8, T: int = 120) -> list[Motion]:
 
 
 def measure(device: str, num_envs: int, steps: int, warmup: int, corpus: str | None, with_policy: bool,
-            graph_step: bool = False, observation_kernel: bool = False) -> dict:
+            graph_step: bool = False, observation_kernel: bool = False, hard_start_share: float = 0.0) -> dict:
     tdev = torch_device(device)
     if corpus:
         lib = MotionLibrary.from_corpus(corpus, "train", device=tdev)
     else:
         lib = MotionLibrary(synthetic_motions(), device=tdev)
-    env = ImitationEnv(lib, num_envs=num_envs, device=device, config=ImitationEnvConfig(cuda_graph_step=graph_step, observation_kernel=observation_kernel))
+    env = ImitationEnv(lib, num_envs=num_envs, device=device, config=ImitationEnvConfig(cuda_graph_step=graph_step, observation_kernel=observation_kernel,
+                                                                                 hard_start_share=hard_start_share))
     if graph_step:
         warmup = max(warmup, 3)  # eager first call, then one capture per simulator buffer order
     policy = ActorCritic(env.obs_dim, env.act_dim).to(tdev) if with_policy else None
@@ -88,7 +93,7 @@ def measure(device: str, num_envs: int, steps: int, warmup: int, corpus: str | N
             "samples_per_s": num_envs * steps / dt, "ms_per_step": 1e3 * dt / steps,
             "substeps": env.model.config.substeps, "policy": with_policy, "torch_threads": torch.get_num_threads(),
             "references": "corpus" if corpus else "synthetic", "graph_step": graph_step and tdev.type == "cuda",
-            "observation_kernel": observation_kernel}
+            "observation_kernel": observation_kernel, "hard_start_share": hard_start_share}
 
 
 def row(r: dict) -> str:
@@ -96,7 +101,8 @@ def row(r: dict) -> str:
     return (f"{r['device']:8s} envs {r['num_envs']:6d}  {r['samples_per_s']:12.0f} samples/s  {r['ms_per_step']:8.2f} ms/step"
             f"  (substeps {r['substeps']}, torch threads {r['torch_threads']}, {r['references']} references, "
             f"policy {'on' if r['policy'] else 'off'}, graph step {'on' if r['graph_step'] else 'off'}, "
-            f"observation kernel {'on' if r.get('observation_kernel') else 'off'})")
+            f"observation kernel {'on' if r.get('observation_kernel') else 'off'}, "
+            f"hard-start share {r.get('hard_start_share', 0.0):g})")
 
 
 def main() -> None:
@@ -112,6 +118,8 @@ def main() -> None:
                    help="on CUDA, time the one-CUDA-graph step (ImitationEnvConfig.cuda_graph_step) beside the eager one")
     p.add_argument("--observation-kernel", action="store_true",
                    help="the observation in one Warp launch (ImitationEnvConfig.observation_kernel)")
+    p.add_argument("--hard-start-share", type=float, default=0.0, metavar="X",
+                   help="also measure with this share of failure-weighted episode starts (each measurement at 0 and X)")
     p.add_argument("--threads", type=int, default=None, help="torch CPU threads (default: torch's choice)")
     p.add_argument("--json", default=None, help="also write the results to this JSON file")
     a = p.parse_args()
@@ -124,10 +132,11 @@ def main() -> None:
         cuda = dev.startswith("cuda")
         for n in a.num_envs or ([1024, 8192] if cuda else [64]):
             for graph in ([False, True] if a.graph_step and cuda else [False]):
-                r = measure(dev, n, a.steps or (200 if cuda else 20), a.warmup, a.corpus, a.with_policy, graph,
-                            a.observation_kernel)
-                results.append(r)
-                print(row(r), flush=True)
+                for share in ([0.0, a.hard_start_share] if a.hard_start_share > 0 else [0.0]):
+                    r = measure(dev, n, a.steps or (200 if cuda else 20), a.warmup, a.corpus, a.with_policy, graph,
+                                a.observation_kernel, share)
+                    results.append(r)
+                    print(row(r), flush=True)
     if a.json:
         with open(a.json, "w") as f:
             json.dump(results, f, indent=1)
