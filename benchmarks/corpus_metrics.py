@@ -8,11 +8,13 @@ computes Penetrate, Float, Skate and Phys-Err [mm] at 20 fps on the default huma
 collision geometry (rules in docs/metrics.md), and prints markdown tables: by split, by source,
 and the whole corpus. Mirrored clips are included (they are motions of the corpus too).
 
-``--ground-by-clip SOURCE`` adds, for that source's unmirrored clips, where each clip's ground
-came from: retargeting shifts a clip vertically so that the 10th percentile over frames of its
-lowest collision point is at z = 0 (``RetargetConfig.ground_percentile``); the table gives the
-body group (feet, hands, other) lowest in most of the frames at or below that percentile, and
-the median height of the lowest foot and hand points over the clip, besides its metrics.
+``--ground-by-clip SOURCE`` adds, for the unmirrored clips of the sources whose names start with
+SOURCE (``deepmimic``, ``bandai``), where their ground came from: retargeting shifts a clip
+vertically so that the 10th percentile over frames of its lowest collision point is at z = 0
+(``RetargetConfig.ground_percentile``). It counts the clips by the body group (feet, hands,
+other) lowest in most of the frames at or below that percentile and, for at most 50 clips, gives
+a table of each clip's group, the median height of its lowest foot and hand points and its
+metrics.
 """
 
 from __future__ import annotations
@@ -74,7 +76,7 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--limit", type=int, default=None, help="only the first N clips (a quick look)")
     ap.add_argument("--no-flight-rule", action="store_true", help="count Float in flight phases too")
     ap.add_argument("--ground-by-clip", default=None, metavar="SOURCE",
-                    help="per-clip ground diagnostic for this source's unmirrored clips (e.g. deepmimic)")
+                    help="ground diagnostic for the unmirrored clips of the sources starting with SOURCE (deepmimic, bandai)")
     args = ap.parse_args(argv)
 
     root = Path(args.corpus)
@@ -106,15 +108,23 @@ def main(argv: list[str] | None = None) -> int:
     worst = np.argsort(-allm.phys_err)[:5]
     print("\nlargest Phys-Err clips: " + ", ".join(f"{clips[i]['id']} ({allm.phys_err[i]:.1f})" for i in worst))
     if args.ground_by_clip:
-        sel = [i for i, c in enumerate(clips) if c["source"] == args.ground_by_clip and not c.get("mirrored")]
+        sel = [i for i, c in enumerate(clips) if c["source"].startswith(args.ground_by_clip) and not c.get("mirrored")]
         if not sel:
             print(f"--ground-by-clip: no unmirrored clips of source {args.ground_by_clip!r} selected", file=sys.stderr)
             return 2
-        print(f"\n{args.ground_by_clip}: where each clip's ground came from (heights in mm)\n")
+        ground = [ground_sources(Motion.load(root / clips[i]["motion"])) for i in sel]
+        setters = {k: sum(g["setter"] == k for g in ground) for k in ("feet", "hands", "other")}
+        high = sum(g["feet_median"] > 0.03 for g in ground)
+        print(f"\n{args.ground_by_clip}: {len(sel)} unmirrored clips; ground set by the feet in {setters['feet']}, "
+              f"the hands in {setters['hands']}, other bodies in {setters['other']}; median lowest foot point above "
+              f"30 mm in {high}")
+        if len(sel) > 50:
+            print("(the per-clip table is printed for at most 50 clips)")
+            return 0
+        print("\nwhere each clip's ground came from (heights in mm)\n")
         print("| clip | split | ground set by | lowest foot point, median | lowest hand point, median | Penetrate | Float | Skate | Phys-Err |")
         print("|---|---|---|---:|---:|---:|---:|---:|---:|")
-        for i in sel:
-            g = ground_sources(Motion.load(root / clips[i]["motion"]))
+        for i, g in zip(sel, ground):
             m = results[i]
             print(f"| {clips[i]['id']} | {clips[i]['split']} | {g['setter']} | {1000 * g['feet_median']:.0f} | "
                   f"{1000 * g['hands_median']:.0f} | {m.penetrate[0]:.1f} | {m.floating[0]:.1f} | {m.skate[0]:.1f} | "

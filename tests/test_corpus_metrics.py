@@ -53,3 +53,32 @@ def test_hand_support_sets_the_ground_and_the_feet_float():
     low_hand_frames = lowest_point(Motion(30.0, root[:k], q[:k], BODY.offsets))
     assert g["setter"] == "hands" and low_hand_frames.max() < 0.0
     assert g["feet_median"] == pytest.approx(0.0, abs=1e-9)
+
+
+def _hand_clip(T: int = 20) -> Motion:
+    stand = _rest(T)
+    rolled = _rest(T, rot.quat_from_axis_angle(np.array([1.0, 0.0, 0.0]), np.pi / 2))
+    root, q = stand.root_pos.copy(), stand.joint_quat.copy()
+    root[:4], q[:4] = rolled.root_pos[:4] - [0, 0, 0.05], rolled.joint_quat[:4]
+    return Motion(30.0, root, q, BODY.offsets)
+
+
+def test_ground_by_clip_counts_and_tables_a_corpus(tmp_path, capsys):
+    import json
+
+    from corpus_metrics import main
+
+    (tmp_path / "motions").mkdir()
+    clips = []
+    for cid, src, m in (("dm_stand", "deepmimic", _rest(20)), ("dm_hands", "deepmimic", _hand_clip()),
+                        ("bn_stand", "bandai-namco-2", _rest(20))):
+        m.save(tmp_path / "motions" / f"{cid}.npz")
+        clips.append({"id": cid, "source": src, "split": "train", "mirrored": False, "motion": f"motions/{cid}.npz"})
+    (tmp_path / "index.json").write_text(json.dumps({"version": 1, "fps": 30, "clips": clips}))
+    assert main(["--corpus", str(tmp_path), "--ground-by-clip", "deepmimic"]) == 0
+    out = capsys.readouterr().out
+    assert "deepmimic: 2 unmirrored clips; ground set by the feet in 1, the hands in 1, other bodies in 0" in out
+    assert "| dm_hands | train | hands |" in out and "| dm_stand | train | feet |" in out and "bn_stand |" not in out
+    assert main(["--corpus", str(tmp_path), "--ground-by-clip", "bandai"]) == 0
+    assert "bandai: 1 unmirrored clips; ground set by the feet in 1" in capsys.readouterr().out
+    assert main(["--corpus", str(tmp_path), "--ground-by-clip", "cmu"]) == 2
