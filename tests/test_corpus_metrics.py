@@ -28,6 +28,16 @@ def _rest(T: int, root_quat=(1.0, 0.0, 0.0, 0.0)) -> Motion:
     return Motion(30.0, root, q, BODY.offsets)
 
 
+def _hand_clip(T: int = 20) -> Motion:
+    """The rest pose standing, but in its first 4 of 20 frames (above the 10th percentile) on one
+    hand: the T-pose rolled 90 degrees about the forward axis (one arm points down), 5 cm lower."""
+    stand = _rest(T)
+    rolled = _rest(T, rot.quat_from_axis_angle(np.array([1.0, 0.0, 0.0]), np.pi / 2))
+    root, q = stand.root_pos.copy(), stand.joint_quat.copy()
+    root[:4], q[:4] = rolled.root_pos[:4] - [0, 0, 0.05], rolled.joint_quat[:4]
+    return Motion(30.0, root, q, BODY.offsets)
+
+
 def test_standing_clip_is_grounded_by_its_feet():
     from corpus_metrics import ground_sources
 
@@ -37,30 +47,15 @@ def test_standing_clip_is_grounded_by_its_feet():
 
 
 def test_hand_support_sets_the_ground_and_the_feet_float():
-    """A clip whose lowest frames (20%, above the 10th percentile) are on one hand (the T-pose
-    rolled 90 degrees about the forward axis: one arm points down) is grounded by the hands,
-    while its standing frames keep their feet at their own height."""
+    """A clip whose lowest frames are on one hand is grounded by the hands, while its standing
+    frames keep their feet at their own height."""
     from corpus_metrics import ground_sources
 
-    T = 20
-    stand = _rest(T)
-    pitched = _rest(T, rot.quat_from_axis_angle(np.array([1.0, 0.0, 0.0]), np.pi / 2))
-    root = stand.root_pos.copy()
-    q = stand.joint_quat.copy()
-    k = 4  # 20% of the frames: above the 10th percentile
-    root[:k], q[:k] = pitched.root_pos[:k] - [0, 0, 0.05], pitched.joint_quat[:k]
-    g = ground_sources(Motion(30.0, root, q, BODY.offsets))
-    low_hand_frames = lowest_point(Motion(30.0, root[:k], q[:k], BODY.offsets))
+    m = _hand_clip()
+    g = ground_sources(m)
+    low_hand_frames = lowest_point(m)[:4]
     assert g["setter"] == "hands" and low_hand_frames.max() < 0.0
     assert g["feet_median"] == pytest.approx(0.0, abs=1e-9)
-
-
-def _hand_clip(T: int = 20) -> Motion:
-    stand = _rest(T)
-    rolled = _rest(T, rot.quat_from_axis_angle(np.array([1.0, 0.0, 0.0]), np.pi / 2))
-    root, q = stand.root_pos.copy(), stand.joint_quat.copy()
-    root[:4], q[:4] = rolled.root_pos[:4] - [0, 0, 0.05], rolled.joint_quat[:4]
-    return Motion(30.0, root, q, BODY.offsets)
 
 
 def test_ground_by_clip_counts_and_tables_a_corpus(tmp_path, capsys):
