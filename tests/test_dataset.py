@@ -88,6 +88,20 @@ def test_existing_output_needs_overwrite(tmp_path, sources):
         ds.prepare_corpus(ds.CorpusConfig(out=str(tmp_path / "corpus"), bvh_dir=str(sources[0])))
 
 
+def test_ground_option_is_checked_and_reaches_the_retargeting(tmp_path, sources):
+    with pytest.raises(ValueError, match="ground: expected 'clip' or 'feet', got 'hands'"):
+        ds.prepare_corpus(ds.CorpusConfig(out=str(tmp_path / "c"), bvh_dir=str(sources[0]), ground="hands"))
+    assert not (tmp_path / "c").exists()
+    outs = {}
+    for g in ("clip", "feet"):
+        outs[g] = ds.prepare_corpus(ds.CorpusConfig(out=str(tmp_path / g), bvh_dir=str(sources[0]), ground=g, workers=1,
+                                                    limit=1, mirror=False, progress=False, features=False))
+    a, b = (Motion.load(next((outs[g] / "motions").glob("*.npz"))) for g in ("clip", "feet"))
+    np.testing.assert_allclose(a.joint_quat, b.joint_quat)
+    assert np.abs(a.root_pos[:, :2] - b.root_pos[:, :2]).max() < 1e-9  # only the height differs
+    assert np.abs(a.root_pos[:, 2] - b.root_pos[:, 2]).max() > 1e-4
+
+
 def test_splits_are_deterministic_and_stratified():
     items = []
     for content in ("walk", "run"):

@@ -108,3 +108,41 @@ def test_retarget_from_files(test_data):
     d = rt.retarget_deepmimic_file(test_data / "deepmimic" / "humanoid3d_walk.txt",
                                    test_data / "deepmimic" / "humanoid3d_character.txt", loop_seconds=3.0)
     assert d.motion.duration >= 3.0 and d.motion.fps == 30.0
+
+
+def test_feet_ground_keeps_standing_feet_down_and_the_hands_above():
+    """A clip that stands for 16 frames and rests on one hand, lower than its feet, for 4:
+    "clip" grounds it by the hand and the standing feet float; "feet" puts the standing feet on
+    the ground (median 0 over the source's stance frames) and lifts the hand frames just clear."""
+    from test_corpus_metrics import _hand_clip
+
+    m = _hand_clip(T=20)  # frames 0-3 on one hand, 5 cm below the standing feet
+    names = ["root", "chest", "neck", "right_hip", "right_knee", "right_ankle", "right_shoulder", "right_elbow",
+             "right_wrist", "left_hip", "left_knee", "left_ankle", "left_shoulder", "left_elbow", "left_wrist"]
+    src = np.zeros((20, len(names), 3))
+    src[:, :, 2] = 0.6
+    src[4:, [names.index("left_ankle"), names.index("right_ankle")], 2] = 0.05  # standing on the feet
+    src[:4, names.index("right_wrist"), 2] = 0.0  # on the hand
+    src[:4, [names.index("left_ankle"), names.index("right_ankle")], 2] = 0.3
+    feet = [g for g in rt.default_geoms() if skeleton.SMPL_JOINT_NAMES[g.body] in ("L_Ankle", "L_Foot", "R_Ankle", "R_Foot")]
+    upper = [g for g in rt.default_geoms() if skeleton.SMPL_JOINT_NAMES[g.body] not in rt._LEG_BODIES]
+    clip = rt._ground_shift(m, src, names, rt.DEEPMIMIC_MAP, rt.RetargetConfig())
+    assert np.ndim(clip) == 0 and np.median(rt.lowest_point(m, feet)[4:] + clip) > 0.04  # standing feet float
+    shift = rt._ground_shift(m, src, names, rt.DEEPMIMIC_MAP, rt.RetargetConfig(ground="feet", lift_window_s=0.05))
+    assert shift.shape == (20,)
+    assert np.median(rt.lowest_point(m, feet)[4:] + shift[4:]) == pytest.approx(0.0, abs=1e-9)
+    assert (rt.lowest_point(m, upper) + shift).min() >= -1e-9  # the hand frames lifted clear
+    assert np.abs(shift[10:] - shift[-1]).max() < 1e-12  # far from the hand frames: no lift
+    with pytest.raises(ValueError, match="RetargetConfig.ground: expected 'clip' or 'feet'"):
+        rt.RetargetConfig(ground="hands")
+
+
+def test_feet_ground_on_a_walk_is_a_constant_shift(test_data):
+    ch = dm.read_character(test_data / "deepmimic" / "humanoid3d_character.txt")
+    clip = dm.read_clip(test_data / "deepmimic" / "humanoid3d_walk.txt", ch).resampled(30.0)
+    pos, R = clip.world_joints()
+    a = rt.retarget(pos, R, ch.names, 30.0, rt.DEEPMIMIC_MAP).motion
+    b = rt.retarget(pos, R, ch.names, 30.0, rt.DEEPMIMIC_MAP, rt.RetargetConfig(ground="feet")).motion
+    dz = b.root_pos[:, 2] - a.root_pos[:, 2]
+    assert np.ptp(dz) < 1e-9 and abs(dz[0]) < 0.02  # no lift on a walk, the feet within 2 cm of the old ground
+    np.testing.assert_allclose(b.joint_quat, a.joint_quat)

@@ -224,6 +224,10 @@ class CorpusConfig:
     """Captions written per clip."""
     ik_iterations: int = 0
     """Optimiser iterations of the retargeting after the analytic IK."""
+    ground: str = "clip"
+    """Vertical placement of each clip (:attr:`warp_physdiff.motion.retarget.RetargetConfig.ground`):
+    "clip" (one shift by the lowest body point, the shipped corpus's build) or "feet" (the
+    standing feet on the ground, the hands and back lifted clear where they rest lower)."""
     seed: int = 0
     """Seed of the deterministic splits."""
     workers: int = 0
@@ -328,7 +332,7 @@ def _convert(args) -> tuple[list[dict], dict]:
     from . import retarget as rt
 
     cfg = CorpusConfig(**cfg_d)
-    rcfg = rt.RetargetConfig(iterations=cfg.ik_iterations)
+    rcfg = rt.RetargetConfig(iterations=cfg.ik_iterations, ground=cfg.ground)
     try:
         if item.kind == "bvh":
             res = rt.retarget_bvh_file(item.path, rt.BANDAI_MAP, cfg.bvh_scale, cfg.bvh_up, cfg.fps, rcfg)
@@ -449,6 +453,8 @@ def prepare_corpus(config: CorpusConfig) -> Path:
         raise ValueError("bandai, deepmimic, bvh_dir: expected at least one motion source")
     if cfg.bvh_dir and not Path(cfg.bvh_dir).is_dir():
         raise FileNotFoundError(f"bvh_dir: no folder at {cfg.bvh_dir!r}")
+    if cfg.ground not in ("clip", "feet"):
+        raise ValueError(f"ground: expected 'clip' or 'feet', got {cfg.ground!r}")
     out.parent.mkdir(parents=True, exist_ok=True)
     t0 = time.time()
     tmp = Path(tempfile.mkdtemp(prefix=f".{out.name}.tmp-", dir=out.parent))

@@ -54,6 +54,9 @@ __all__ = [
 
 _N = {n: i for i, n in enumerate(skeleton.SMPL_JOINT_NAMES)}
 _LEG_JOINTS = ("L_Hip", "R_Hip", "L_Knee", "R_Knee", "L_Ankle", "R_Ankle", "L_Foot", "R_Foot")
+_LEG_BODIES = ("Pelvis",) + _LEG_JOINTS
+"""The bodies of the legs (thighs, shins, feet, toes) and the pelvis, whose geometry the
+"feet" placement lets touch the ground as the source's legs do."""
 
 
 @dataclass(frozen=True)
@@ -141,8 +144,31 @@ class RetargetConfig:
     the upper body keeps the source's bone directions."""
     ground_percentile: float = 10.0
     """Percentile over frames of the lowest body point that is put at z = 0."""
+    ground: str = "clip"
+    """How the clip is placed vertically. "clip": one shift putting the ``ground_percentile`` of
+    the lowest body point at z = 0 (the corpus's build, the default). "feet": one shift putting
+    the median of the feet's lowest point at z = 0 over the frames where the source stands on its
+    feet (its mapped ankle and toe joints lowest of its joints, within ``stance_height`` of
+    their 10th percentile),
+    plus a per-frame lift, widened and smoothed over ``lift_window_s``, that keeps the upper body
+    (torso, head, arms, hands) above the ground: for clips that also rest on hands or back, whose
+    synthesised SMPL parts (hands beyond the mapped wrists) reach lower than the source's.
+    Without stance frames "feet" falls back to "clip"."""
+    stance_height: float = 0.03
+    """"feet": a source frame is a stance frame when its lowest foot joint is at most this far
+    above the clip's 10th percentile of lowest-foot-joint heights [m, SMPL scale]."""
+    lift_window_s: float = 0.2
+    """"feet": half width of the window the per-frame lift is widened and smoothed over [s]."""
     chunk_frames: int = 2000
     """Frames solved at once by the optimiser (longer clips are solved in overlapping chunks)."""
+
+    def __post_init__(self) -> None:
+        if self.ground not in ("clip", "feet"):
+            raise ValueError(f"RetargetConfig.ground: expected 'clip' or 'feet', got {self.ground!r}")
+        if not self.stance_height > 0:
+            raise ValueError(f"RetargetConfig.stance_height: expected a positive height [m], got {self.stance_height!r}")
+        if not self.lift_window_s >= 0:
+            raise ValueError(f"RetargetConfig.lift_window_s: expected a non-negative time [s], got {self.lift_window_s!r}")
 
 
 @dataclass
@@ -248,6 +274,35 @@ def lowest_point(motion: Motion, geoms=None) -> np.ndarray:
     return low
 
 
+def _ground_shift(motion: Motion, src_pos: np.ndarray, names: list[str], rmap: RetargetMap,
+                  cfg: RetargetConfig) -> np.ndarray | float:
+    """The vertical shift [m] of :attr:`RetargetConfig.ground`, a constant or one per frame (T,).
+    ``src_pos``: the scaled source joints (T, J, 3), its ground at z = 0."""
+    low = lowest_point(motion)
+    clip_shift = -float(np.percentile(low, cfg.ground_percentile))
+    if cfg.ground == "clip":
+        return clip_shift
+    from scipy.ndimage import maximum_filter1d, uniform_filter1d
+
+    foot = [names.index(rmap.joints[j]) for j in ("L_Ankle", "R_Ankle", "L_Foot", "R_Foot") if j in rmap.joints]
+    mapped = {names.index(n) for n in list(rmap.joints.values()) + list(rmap.spine) if n in names}
+    others = sorted(mapped - set(foot))  # the source's other mapped joints (not a root marker on the floor)
+    src_foot = src_pos[:, foot, 2].min(1)
+    stance = (src_foot <= src_pos[:, others, 2].min(1)) & (
+        src_foot <= np.percentile(src_foot, 10.0) + cfg.stance_height)
+    if not stance.any():
+        return clip_shift
+    geoms = default_geoms()
+    name = [skeleton.SMPL_JOINT_NAMES[g.body] for g in geoms]
+    feet = [g for g, n in zip(geoms, name) if n in ("L_Ankle", "L_Foot", "R_Ankle", "R_Foot")]
+    upper = [g for g, n in zip(geoms, name) if n not in _LEG_BODIES]  # torso, head, arms, hands
+    shift = -float(np.median(lowest_point(motion, feet)[stance]))
+    w = max(1, int(round(cfg.lift_window_s * motion.fps)))
+    lift = np.maximum(0.0, -(lowest_point(motion, upper) + shift))
+    lift = uniform_filter1d(maximum_filter1d(lift, 2 * w + 1, mode="nearest"), 2 * w + 1, mode="nearest")
+    return shift + lift
+
+
 def retarget(src_pos, src_rot, names, fps: float, rmap: RetargetMap, config: RetargetConfig | None = None,
              offsets=skeleton.REST_OFFSETS, name: str = "", meta: dict | None = None) -> RetargetResult:
     """Retarget a source motion onto the SMPL skeleton.
@@ -314,10 +369,8 @@ def retarget(src_pos, src_rot, names, fps: float, rmap: RetargetMap, config: Ret
     bone_err = np.stack(angles, -1) if angles else np.zeros((J.shape[0], 0))
     bone_names = [f"{skeleton.SMPL_JOINT_NAMES[p]}-{skeleton.SMPL_JOINT_NAMES[c]}" for p, c in bones]
     motion = ops.normalize_heading(motion)
-    low = lowest_point(motion)
-    dz = -float(np.percentile(low, cfg.ground_percentile))
     root2 = motion.root_pos.copy()
-    root2[:, 2] += dz
+    root2[:, 2] += _ground_shift(motion, pos, names, rmap, cfg)
     motion = Motion(fps, root2, motion.joint_quat, motion.offsets, name, dict(meta or {}))
     mapped_names = [skeleton.SMPL_JOINT_NAMES[i] for i in np.nonzero(mapped)[0]]
     return RetargetResult(motion, err, mapped_names, scale, bone_err, bone_names)
