@@ -100,6 +100,23 @@ def test_ground_option_is_checked_and_reaches_the_retargeting(tmp_path, sources)
     np.testing.assert_allclose(a.joint_quat, b.joint_quat)
     assert np.abs(a.root_pos[:, :2] - b.root_pos[:, :2]).max() < 1e-9  # only the height differs
     assert np.abs(a.root_pos[:, 2] - b.root_pos[:, 2]).max() > 1e-4
+    with pytest.raises(ValueError, match="deepmimic_ground: expected None, 'clip' or 'feet'"):
+        ds.prepare_corpus(ds.CorpusConfig(out=str(tmp_path / "d"), bvh_dir=str(sources[0]), deepmimic_ground="x"))
+
+
+def test_deepmimic_ground_moves_the_deepmimic_clips_alone(tmp_path, sources):
+    bvh_dir, archive = sources
+    kw = dict(bvh_dir=str(bvh_dir), deepmimic=str(archive), workers=1, limit=1, mirror=False, progress=False,
+              features=False)
+    base = ds.prepare_corpus(ds.CorpusConfig(out=str(tmp_path / "base"), **kw))
+    dm = ds.prepare_corpus(ds.CorpusConfig(out=str(tmp_path / "dm"), deepmimic_ground="feet", **kw))
+    moved = {}
+    for f in sorted((base / "motions").glob("*.npz")):
+        a, b = Motion.load(f), Motion.load(dm / "motions" / f.name)
+        moved[f.stem] = float(np.abs(a.root_pos - b.root_pos).max())
+    assert any(k.startswith("deepmimic") for k in moved) and any(not k.startswith("deepmimic") for k in moved)
+    for k, v in moved.items():
+        assert (v > 1e-4) if k.startswith("deepmimic") else (v == 0.0), (k, v)
 
 
 def test_splits_are_deterministic_and_stratified():

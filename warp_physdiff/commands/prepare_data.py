@@ -41,6 +41,8 @@ def register(sub) -> None:
                    help="vertical placement of each clip: 'clip' (one shift by its lowest body point; the "
                         "shipped corpus) or 'feet' (standing feet on the ground, hands and back lifted clear "
                         "where they rest lower; docs/motion.md)")
+    p.add_argument("--deepmimic-ground", choices=("clip", "feet"), default=None,
+                   help="the same for the DeepMimic clips alone (default: --ground)")
     p.add_argument("--workers", type=int, default=d.workers, help="worker processes (0 = one per CPU core)")
     p.add_argument("--limit", type=int, default=d.limit, help="only the first N clips of each source (0 = all)")
     p.add_argument("--seed", type=int, default=d.seed, help="seed of the deterministic splits")
@@ -67,7 +69,8 @@ def run(args: argparse.Namespace) -> int:
             deepmimic = str(_default_data() / "deepmimic-mocap.tar.xz")
     cfg = CorpusConfig(out=args.out, bandai=None if args.no_bandai else bandai,
                        deepmimic=None if args.no_deepmimic else deepmimic, bvh_dir=args.bvh_dir, fps=args.fps,
-                       mirror=not args.no_mirror, ik_iterations=args.ik_iterations, ground=args.ground, workers=args.workers,
+                       mirror=not args.no_mirror, ik_iterations=args.ik_iterations, ground=args.ground,
+                       deepmimic_ground=args.deepmimic_ground, workers=args.workers,
                        limit=args.limit, seed=args.seed, overwrite=args.overwrite, progress=not args.no_progress,
                        features=not args.no_features)
     # a terminated build (SIGTERM) unwinds like an error, so its temporary folder is removed

@@ -228,6 +228,9 @@ class CorpusConfig:
     """Vertical placement of each clip (:attr:`warp_physdiff.motion.retarget.RetargetConfig.ground`):
     "clip" (one shift by the lowest body point, the shipped corpus's build) or "feet" (the
     standing feet on the ground, the hands and back lifted clear where they rest lower)."""
+    deepmimic_ground: str | None = None
+    """The same for the DeepMimic clips alone (None: ``ground``); e.g. "feet" for them and "clip"
+    for the BVH clips."""
     seed: int = 0
     """Seed of the deterministic splits."""
     workers: int = 0
@@ -332,7 +335,8 @@ def _convert(args) -> tuple[list[dict], dict]:
     from . import retarget as rt
 
     cfg = CorpusConfig(**cfg_d)
-    rcfg = rt.RetargetConfig(iterations=cfg.ik_iterations, ground=cfg.ground)
+    ground = cfg.deepmimic_ground if item.kind != "bvh" and cfg.deepmimic_ground is not None else cfg.ground
+    rcfg = rt.RetargetConfig(iterations=cfg.ik_iterations, ground=ground)
     try:
         if item.kind == "bvh":
             res = rt.retarget_bvh_file(item.path, rt.BANDAI_MAP, cfg.bvh_scale, cfg.bvh_up, cfg.fps, rcfg)
@@ -455,6 +459,8 @@ def prepare_corpus(config: CorpusConfig) -> Path:
         raise FileNotFoundError(f"bvh_dir: no folder at {cfg.bvh_dir!r}")
     if cfg.ground not in ("clip", "feet"):
         raise ValueError(f"ground: expected 'clip' or 'feet', got {cfg.ground!r}")
+    if cfg.deepmimic_ground not in (None, "clip", "feet"):
+        raise ValueError(f"deepmimic_ground: expected None, 'clip' or 'feet', got {cfg.deepmimic_ground!r}")
     out.parent.mkdir(parents=True, exist_ok=True)
     t0 = time.time()
     tmp = Path(tempfile.mkdtemp(prefix=f".{out.name}.tmp-", dir=out.parent))
