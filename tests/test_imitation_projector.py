@@ -10,6 +10,7 @@ import torch
 
 from test_imitation_env import _still, _walk
 from warp_physdiff.cli import main
+from warp_physdiff.imitation.evaluation import imitate
 from warp_physdiff.imitation.projector import PhysicsProjector
 from warp_physdiff.motion.ops import resample as resample_motion
 from warp_physdiff.motion import rotations as rot
@@ -109,6 +110,10 @@ def test_train_imitation_cli_and_projection_from_its_checkpoint(tmp_path, capsys
                  "--hard-start-half-life", "640", "--hard-start-exclude", "still", "--no-progress"]) == 0
     cfg = PhysicsProjector(out3 / "checkpoints" / "epoch_000001").env_config
     assert (cfg.hard_start_share, cfg.hard_start_half_life, cfg.hard_start_exclude) == (0.4, 640.0, ("still",))
+    # its training-only start settings do not follow it into tracking: clips named otherwise project
+    proj3 = PhysicsProjector(out3 / "checkpoints" / "epoch_000001")
+    assert proj3.project([_walk(T=6)])[0].num_frames == 6
+    assert len(imitate([_walk(T=6)], out3 / "checkpoints" / "epoch_000001").simulated) == 1
     capsys.readouterr()
     assert main(["train-imitation", "--corpus", str(pack), "--out", str(tmp_path / "run5"), "--device", "cpu",
                  "--num-envs", "8", "--num-steps", "4", "--minibatch-size", "32", "--epochs", "1",

@@ -176,6 +176,13 @@ class ImitationEnvConfig:
             if h is not None and not (isinstance(h, (int, float)) and not isinstance(h, bool) and h >= 0):
                 raise ValueError(f"ImitationEnvConfig.{name}: expected None or a non-negative force [N], got {h!r}")
 
+    def for_tracking(self) -> "ImitationEnvConfig":
+        """These settings for tracking given clips from their first frame (evaluation, the
+        physics projection): the training-only episode-start settings (``hard_start_share``,
+        ``hard_start_exclude``) off, so a policy trained with hard starts on one library tracks any
+        other; everything the policy sees and the simulation does is unchanged."""
+        return dataclasses.replace(self, hard_start_share=0.0, hard_start_exclude=())
+
 
 class ImitationEnv:
     """Vectorized motion imitation on the Warp humanoid (see the module docstring).

@@ -91,7 +91,7 @@ class TrackingLoop:
         self.body = body
         n = len(motions)
         lib = MotionLibrary(motions, device=torch_device(device), offsets=body.offsets)
-        self.env = env = ImitationEnv(lib, num_envs=n, config=env_config, body=body, device=device)
+        self.env = env = ImitationEnv(lib, num_envs=n, config=env_config.for_tracking(), body=body, device=device)
         dev = env.device
         self.policy = policy.to(dev) if policy is not None else None
         self.deterministic = deterministic
