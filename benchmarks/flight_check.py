@@ -99,6 +99,8 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--seconds", type=float, default=3.0, help="length of each sample [s]")
     p.add_argument("--seed", type=int, default=5)
     p.add_argument("--weights", default="", help="denoiser .pt (default: the shipped weights)")
+    p.add_argument("--guidance-scale", type=float, default=None,
+                   help="classifier-free guidance scale (default: the sampler's, 2.5)")
     p.add_argument("--corpus", default="", help="corpus folder (prepare-data) for --clips")
     p.add_argument("--clips", nargs="*", default=[], help="clip ids of --corpus (e.g. deepmimic_spin)")
     p.add_argument("--lift-mm", type=float, default=300.0, help="count motions lifting the body above this [mm]")
@@ -134,10 +136,12 @@ def main(argv: list[str] | None = None) -> int:
         for prompt in a.prompts:
             if not prompt.strip():
                 p.error("--prompts: expected non-empty text")
-            feats = gen.generate([frames] * a.num, texts=[prompt] * a.num, seed=a.seed, progress=False)
+            kw = {} if a.guidance_scale is None else {"guidance_scale": a.guidance_scale}
+            feats = gen.generate([frames] * a.num, texts=[prompt] * a.num, seed=a.seed, progress=False, **kw)
             motions = features_to_ik_motions(feats, gen.fps, body.offsets, DEFAULT_SOLE_OFFSET)
             print(summary(f"generated: {prompt}", motions, body, a.lift_mm, a.accel, a.contact_height))
-    print(f"\n{time.perf_counter() - t0:.0f} s; seed {a.seed}; contact height {a.contact_height} m")
+    gs = "the sampler's" if a.guidance_scale is None else f"{a.guidance_scale:g}"
+    print(f"\n{time.perf_counter() - t0:.0f} s; seed {a.seed}; guidance scale {gs}; contact height {a.contact_height} m")
     return 0
 
 
