@@ -206,3 +206,37 @@ def test_prepare_features_cli(tmp_path):
     assert main(["prepare-features", "--corpus", str(tmp_path), "--no-progress"]) == 0
     assert (tmp_path / "features" / "meta.json").is_file()
     assert main(["prepare-features", "--corpus", str(tmp_path / "missing")]) == 2
+
+
+@pytest.mark.parametrize("make", [gait, random_smooth])
+def test_canonical_windows_match_features_of_the_windows_joints(make):
+    """A window cut from a clip's rows, re-canonicalised in torch, equals the numpy features of
+    that stretch of the clip's joints (own floor, own first facing, own heading edges)."""
+    m20 = resample(make(T=150) if make is gait else make(T=150, seed=3), 20.0)
+    f, _ = h.joints_to_features(m20.joints, m20.joint_quat)
+    T = f.shape[0]
+    cuts = [(0, T), (0, 30), (7, 25), (T - 40, 40), (20, 9), (3, 2)]
+    L = max(n for _, n in cuts)
+    x = np.zeros((len(cuts), L, 263))
+    for k, (s, n) in enumerate(cuts):
+        x[k, :n] = f[s:s + n]
+        x[k, n:] = 5.0  # anything finite past the length
+    out = h.canonical_windows(torch.as_tensor(x), torch.tensor([n for _, n in cuts])).numpy()
+    for k, (s, n) in enumerate(cuts):
+        ref, _ = h.joints_to_features(m20.joints[s:s + n + 1], m20.joint_quat[s:s + n + 1])
+        assert ref.shape == (n, 263)
+        np.testing.assert_allclose(out[k, :n], ref, atol=1e-9, err_msg=f"window {s}+{n}")
+        assert not out[k, n:].any()
+    # a window from the clip's first row is the clip's own rows; a later one differs in its first yaw-rate row
+    np.testing.assert_allclose(out[0, :T], f, atol=1e-9)
+    assert abs(out[2, 0, 0] - f[7, 0]) > 1e-4
+
+
+def test_canonical_windows_bad_input():
+    x = torch.zeros(2, 5, 263)
+    with pytest.raises(ValueError, match="lengths"):
+        h.canonical_windows(x, torch.tensor([0, 5]))
+    with pytest.raises(ValueError, match="lengths"):
+        h.canonical_windows(x, torch.tensor([3, 6]))
+    with pytest.raises(ValueError, match="data"):
+        h.canonical_windows(torch.zeros(5, 263), torch.tensor([3]))

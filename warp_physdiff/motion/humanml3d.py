@@ -69,6 +69,7 @@ __all__ = [
     "recover_root_rot_pos",
     "recover_from_ric",
     "features_to_joints",
+    "canonical_windows",
     "feature_rotations",
     "features_to_motion",
     "FeatureStats",
@@ -383,6 +384,109 @@ def recover_from_ric(data, joints_num: int = NUM_JOINTS):
     ric = ric + torch.stack([r_pos[..., 0], torch.zeros_like(r_pos[..., 0]), r_pos[..., 2]], -1)[..., None, :]
     out = torch.cat([r_pos[..., None, :], ric], dim=-2)
     return out if was_torch else out.numpy()
+
+
+def _gaussian_smooth_nearest(x, sigma: float, last):
+    """scipy's ``gaussian_filter1d(x, sigma, axis=1, mode="nearest")`` (truncate 4) of each
+    sequence of a torch batch ``x`` (B, L, C) whose valid frames are ``0..last[b]``; frames past
+    ``last`` are treated as absent (the edge value repeats there, as scipy pads)."""
+    B, L, C = x.shape
+    radius = int(4.0 * float(sigma) + 0.5)
+    taps = torch.arange(-radius, radius + 1, device=x.device, dtype=x.dtype)
+    w = torch.exp(-0.5 * (taps / float(sigma)) ** 2)
+    w = w / w.sum()
+    u = torch.arange(-radius, L + radius, device=x.device)
+    idx = torch.minimum(u.clamp_min(0)[None, :], last[:, None])  # (B, L + 2r)
+    padded = torch.gather(x, 1, idx[..., None].expand(B, idx.shape[1], C))  # (B, L + 2r, C)
+    out = torch.nn.functional.conv1d(padded.transpose(1, 2).reshape(B * C, 1, -1), w.flip(0)[None, None])
+    return out.reshape(B, C, L).transpose(1, 2)
+
+
+def _facing_torch(positions):
+    """:func:`_facing` of torch Y-up joints (..., 22, 3)."""
+    r_hip, l_hip, r_sh, l_sh = _FACE
+    across = positions[..., r_hip, :] - positions[..., l_hip, :] + positions[..., r_sh, :] - positions[..., l_sh, :]
+    across = across / torch.linalg.norm(across, dim=-1, keepdim=True).clamp_min(1e-9)
+    # up x across with up = +y: (across_z, 0, -across_x)
+    return torch.stack([across[..., 2], torch.zeros_like(across[..., 0]), -across[..., 0]], -1)
+
+
+def _yrot_quat_torch(angle):
+    z = torch.zeros_like(angle)
+    return torch.stack([torch.cos(0.5 * angle), z, torch.sin(0.5 * angle), z], -1)
+
+
+def canonical_windows(data, lengths, config: FeatureConfig = FeatureConfig()):
+    """Features of windows cut from clips' feature rows, as :func:`joints_to_features` makes them
+    from each window's own joints (torch, batched, on the data's device).
+
+    A window of rows ``s..s+n-1`` cut from a clip's features is not the features of that stretch
+    of motion: those put the window's own lowest joint at height 0, turn its first frame to face
+    +z by its *own* hips and shoulders (so its first yaw-rate row is the turn from that facing to
+    the smoothed heading), and smooth the heading with the window's ends as edges. This recovers
+    the window's n + 1 frames (frames 0..n-1 from :func:`recover_from_ric`, frame n from the last
+    row's joint velocities) and recomputes every row from them; the 6D rotations (local, so
+    unchanged) and the foot contacts (displacements, so unchanged) are taken as given.
+
+    Args:
+        data: (B, L, 263) raw (not normalised) feature rows, each window from row 0; rows at or
+            past ``lengths[b]`` are ignored (any finite values).
+        lengths: (B,) int number of rows of each window, 1..L.
+        config: the corpus's feature settings (``facing_sigma``).
+
+    Returns:
+        (B, L, 263) the windows' own features, canonical Y-up frame (rows past each length are
+        zero), the dtype of ``data``.
+    """
+    if torch is None:  # pragma: no cover
+        raise ImportError("torch is required for canonical_windows")
+    if not isinstance(data, torch.Tensor) or data.ndim != 3 or data.shape[-1] != FEATURE_DIM:
+        raise ValueError(f"data: expected a torch tensor of shape (B, L, {FEATURE_DIM}), got "
+                         f"{tuple(getattr(data, 'shape', ()))}")
+    B, L, _ = data.shape
+    lengths = torch.as_tensor(lengths, device=data.device).long()
+    if lengths.shape != (B,) or bool((lengths < 1).any()) or bool((lengths > L).any()):
+        raise ValueError(f"lengths: expected ({B},) integers in 1..{L}, got {lengths.tolist()}")
+    _check_features("data", data)
+    ar = torch.arange(L, device=data.device)
+    valid = ar[None, :] < lengths[:, None]  # (B, L)
+    r_rot, _ = _root_rot_pos(data)
+    joints = recover_from_ric(data)  # (B, L, 22, 3)
+    b = torch.arange(B, device=data.device)
+    last = lengths - 1
+    vel = data[b, last, FEATURE_SLICES["local_vel"]].reshape(B, NUM_JOINTS, 3)
+    nxt = joints[b, last] + rot.quat_rotate(rot.quat_conj(r_rot[b, last])[:, None, :].expand(B, NUM_JOINTS, 4), vel)
+    pos = torch.cat([joints, torch.zeros_like(joints[:, :1])], 1)
+    pos[b, lengths] = nxt
+    # frames 0..n of each window; past n, frame n repeated (no effect on the floor or the edge padding)
+    frame_idx = torch.minimum(torch.arange(L + 1, device=data.device)[None, :], lengths[:, None])
+    pos = torch.gather(pos, 1, frame_idx[..., None, None].expand(B, L + 1, NUM_JOINTS, 3))
+
+    floor = pos[..., 1].amin(dim=(1, 2))
+    pos = pos - torch.stack([pos[:, 0, 0, 0], floor, pos[:, 0, 0, 2]], -1)[:, None, None, :]
+    fwd0 = _facing_torch(pos[:, 0])
+    q0 = _yrot_quat_torch(-torch.atan2(fwd0[..., 0], fwd0[..., 2]))
+    pos = rot.quat_rotate(q0[:, None, None, :].expand(pos.shape[:-1] + (4,)), pos)
+
+    forward = _facing_torch(pos)
+    if config.facing_sigma > 0:
+        forward = _gaussian_smooth_nearest(forward, config.facing_sigma, lengths)
+    forward = forward / torch.linalg.norm(forward, dim=-1, keepdim=True).clamp_min(1e-9)
+    yaw = -torch.atan2(forward[..., 0], forward[..., 2])
+    yaw = torch.cat([torch.zeros_like(yaw[:, :1]), yaw[:, 1:]], 1)
+    heading = _yrot_quat_torch(yaw)  # (B, L + 1, 4)
+
+    root = pos[:, :, 0]
+    velocity = rot.quat_rotate(heading[:, 1:], root[:, 1:] - root[:, :-1])
+    turn = rot.quat_canonical(rot.quat_mul(heading[:, 1:], rot.quat_conj(heading[:, :-1])))
+    r_velocity = torch.asin(turn[..., 2:3].clamp(-1.0, 1.0))
+    ric = pos - torch.stack([root[..., 0], torch.zeros_like(root[..., 0]), root[..., 2]], -1)[:, :, None, :]
+    ric = rot.quat_rotate(heading[:, :, None, :].expand(ric.shape[:-1] + (4,)), ric)
+    local_vel = rot.quat_rotate(heading[:, :-1, None, :].expand(B, L, NUM_JOINTS, 4), pos[:, 1:] - pos[:, :-1])
+    out = torch.cat([r_velocity, velocity[..., [0, 2]], ric[:, :L, 0, 1:2], ric[:, :L, 1:].reshape(B, L, -1),
+                     data[..., FEATURE_SLICES["rot6d"]], local_vel.reshape(B, L, -1),
+                     data[..., FEATURE_SLICES["foot_contact"]]], -1)
+    return out * valid[..., None].to(out.dtype)
 
 
 def features_to_joints(data, sole_offset: float = 0.0):
