@@ -25,8 +25,12 @@ from warp_physdiff.diffusion import (DiffusionScheduler, TrainConfig, WindowBatc
 from warp_physdiff.motion.humanml3d import FEATURE_SLICES
 
 
-def score(weights: str, corpus: str, windows: int, seeds: list[int], stats: str = "own") -> dict:
+def score(weights: str, corpus: str, windows: int, seeds: list[int], stats: str = "own",
+          canonical: bool = False) -> dict:
     """Mean val MSE of one weights file over the seeds: ``own``, ``corpus`` and ``corpus_<part>``.
+
+    ``canonical`` scores on each window's own features (``WindowBatcher(canonical=True)``, the
+    windows of a ``--canonical-windows`` run) instead of rows cut from the clips' features.
 
     ``stats="own"`` normalises the model's input with its stored mean/std (as sampling does);
     ``"corpus"`` with the corpus's train-split mean/std instead (what a fine-tune from these weights
@@ -46,7 +50,8 @@ def score(weights: str, corpus: str, windows: int, seeds: list[int], stats: str 
     if stats == "corpus":
         bundle.mean, bundle.std = train.mean, train.std
     val.mean, val.std = bundle.mean, bundle.std
-    batcher = WindowBatcher(val, arch.max_frames, TrainConfig().min_frames, "cpu", use_text, use_actions)
+    batcher = WindowBatcher(val, arch.max_frames, TrainConfig().min_frames, "cpu", use_text, use_actions,
+                            canonical=canonical)
     scheduler = DiffusionScheduler(bundle.scheduler_config)
     # Errors of the model's normalised units re-expressed in the corpus's: (pred - x0) * std_model / std_corpus.
     scale = torch.from_numpy(bundle.std / train.std).float()
@@ -75,6 +80,9 @@ def main() -> None:
     p.add_argument("--seed", type=int, default=12345)
     p.add_argument("--corpus-stats", action="store_true",
                    help="also score each file with the corpus's normalisation in place of its own")
+    p.add_argument("--canonical-windows", action="store_true",
+                   help="score on each window's own features (as a --canonical-windows run trains) instead of "
+                        "rows cut from the clips' features")
     p.add_argument("--threads", type=int, default=0, help="torch threads (0 = torch's default)")
     p.add_argument("--json", default="", help="write the rows as JSON too")
     args = p.parse_args()
@@ -85,11 +93,13 @@ def main() -> None:
     seeds = [args.seed + i for i in range(args.repeats)]
     rows = {}
     for w in args.weights:
-        rows[w] = score(w, args.corpus, args.windows, seeds)
+        rows[w] = score(w, args.corpus, args.windows, seeds, canonical=args.canonical_windows)
         if args.corpus_stats:
-            rows[f"{w}, corpus statistics"] = score(w, args.corpus, args.windows, seeds, stats="corpus")
+            rows[f"{w}, corpus statistics"] = score(w, args.corpus, args.windows, seeds, stats="corpus",
+                                                    canonical=args.canonical_windows)
     parts = [f"corpus_{k}" for k in FEATURE_SLICES]
-    print(f"val x0 MSE, {args.windows} windows x {args.repeats} seeds of {args.corpus}")
+    kind = "canonical windows" if args.canonical_windows else "windows"
+    print(f"val x0 MSE, {args.windows} {kind} x {args.repeats} seeds of {args.corpus}")
     print("| weights | own units | corpus units | " + " | ".join(k[len("corpus_"):] for k in parts) + " |")
     print("|---|---:|---:|" + "---:|" * len(parts))
     for w, r in rows.items():

@@ -157,6 +157,16 @@ def test_train_command(tmp_path, capsys):
     assert main(args) == 0
     assert "step 3 (3 this run" in capsys.readouterr().out
     assert load_denoiser(tmp_path / "w.pt").model.config.width == 32
+    # canonical windows, padded and packed, with validation on the val split's canonical windows
+    for name, extra in (("padded", []), ("packed", ["--pack-tokens", "256"])):
+        out = tmp_path / name
+        assert main(["train-diffusion", "--corpus", str(root), "--out", str(out), "--steps", "3", "--batch-size", "4",
+                     "--layers", "1", "--width", "32", "--heads", "2", "--ff-width", "64", "--val-every", "3",
+                     "--no-progress", "--canonical-windows", *extra]) == 0
+        assert json.loads((out / "config.json").read_text())["canonical_windows"] is True
+        vals = [r["value"] for r in map(json.loads, (out / "log.jsonl").read_text().splitlines())
+                if r["tag"] == "losses/val_mse_ema"]
+        assert vals and all(np.isfinite(vals))
     assert main(["train-diffusion", "--corpus", str(tmp_path / "nowhere"), "--out", str(tmp_path / "r2")]) == 2
     assert "index.json" in capsys.readouterr().err
 
@@ -346,3 +356,56 @@ def test_val_lines_before_the_first_log_step_show_a_train_mse(tmp_path, capsys):
     lines = [ln for ln in capsys.readouterr().out.splitlines() if ln.startswith("step 2:")]
     assert len(lines) == 1 and "train mse nan" not in lines[0]
     assert float(lines[0].split("train mse ")[1].split(",")[0]) > 0
+
+
+def _motion_corpus():
+    """A FeatureCorpus of three real feature clips (a gait and two smooth random motions)."""
+    from _features_synth import gait, random_smooth
+
+    from warp_physdiff.diffusion.data import FeatureCorpus
+    from warp_physdiff.motion import humanml3d as h
+    from warp_physdiff.motion.ops import resample
+
+    feats = []
+    for m in (gait(T=180), random_smooth(T=150, seed=1), random_smooth(T=120, seed=2)):
+        m20 = resample(m, 20.0)
+        feats.append(h.joints_to_features(m20.joints, m20.joint_quat)[0].astype(np.float32))
+    allf = np.concatenate(feats)
+    std = np.maximum(allf.std(0), 1e-2).astype(np.float32)
+    emb = np.eye(3, 8, dtype=np.float32)
+    return FeatureCorpus(["a", "b", "c"], feats, ["walk", "wander"], np.array([0, 1, 1]), [[0], [1], [2]], emb,
+                         "random", allf.mean(0).astype(np.float32), std, 20.0)
+
+
+def test_canonical_windows_batcher_padded_and_packed():
+    """canonical=True gives each drawn window the features of its own joints: the plain batcher's
+    window (same draw) through canonical_windows, padded and packed alike."""
+    from warp_physdiff.motion.humanml3d import canonical_windows
+
+    corpus = _motion_corpus()
+    mean, std = torch.from_numpy(corpus.mean), torch.from_numpy(corpus.std)
+    plain = WindowBatcher(corpus, max_frames=64, min_frames=20)
+    canon = WindowBatcher(corpus, max_frames=64, min_frames=20, canonical=True)
+    a, mask, cond_a = plain.sample(32, torch.Generator().manual_seed(4))
+    b, mask_b, cond_b = canon.sample(32, torch.Generator().manual_seed(4))
+    assert torch.equal(mask, mask_b) and torch.equal(cond_a.action, cond_b.action)
+    lengths = mask.sum(1)
+    ref = canonical_windows((a * std + mean).double(), lengths)
+    ref = ((ref - mean.double()) / std.double()) * mask[..., None]
+    torch.testing.assert_close(b.double(), ref, atol=2e-4, rtol=0)
+    assert torch.all(b[~mask] == 0)
+    assert (a - b).abs().amax() > 1e-2  # the windows not starting a clip change
+
+    pa, layout, _ = plain.sample_packed(24, 96, np.random.default_rng(7))
+    pb, layout_b, _ = canon.sample_packed(24, 96, np.random.default_rng(7))
+    assert torch.equal(layout.segment, layout_b.segment)
+    for w in range(24):
+        slots = (layout.segment == w) & layout.is_frame
+        order = torch.argsort(layout.position[slots])
+        rows_a, rows_b = pa[slots][order], pb[slots][order]
+        n = rows_a.shape[0]
+        want = canonical_windows((rows_a * std + mean).double()[None], torch.tensor([n]))[0]
+        torch.testing.assert_close(rows_b.double(), (want - mean.double()) / std.double(), atol=2e-4, rtol=0)
+    assert torch.all(pb[~layout.is_frame] == 0)
+    with pytest.raises(ValueError, match="facing_sigma"):
+        WindowBatcher(corpus, max_frames=64, canonical=True, facing_sigma=-1.0)

@@ -31,6 +31,11 @@ def register(sub) -> None:
     p.add_argument("--pack-tokens", type=int, default=0,
                    help="pack the windows into rows of this many tokens instead of padding each to 196 frames "
                         "(256 suits the default model; 0 = off)")
+    p.add_argument("--canonical-windows", action="store_true",
+                   help="train on each window's own features (own floor, first facing and heading edges, as a clip "
+                        "starts) instead of rows cut from the clip's features")
+    p.add_argument("--facing-sigma", type=float, default=20.0,
+                   help="the corpus's heading smoothing in frames (features/meta.json), for --canonical-windows")
     p.add_argument("--no-text", action="store_true", help="train without text conditioning")
     p.add_argument("--no-actions", action="store_true", help="train without action labels")
     p.add_argument("--layers", type=int, default=8, help="transformer layers")
@@ -64,6 +69,7 @@ def run(args: argparse.Namespace) -> int:
         warmup_steps=args.warmup_steps, ema_decay=args.ema_decay, cpu_threads=args.threads, max_minutes=args.max_minutes, ckpt_every=args.ckpt_every,
         val_every=args.val_every, device=args.device, amp=not args.no_amp, compile=args.compile,
         compile_mode=args.compile_mode, pack_tokens=args.pack_tokens,
+        canonical_windows=args.canonical_windows, facing_sigma=args.facing_sigma,
         use_text=not args.no_text, use_actions=not args.no_actions, seed=args.seed, resume=not args.no_resume, init_from=args.init_from,
         progress=not args.no_progress,
         denoiser=DenoiserConfig(layers=args.layers, width=args.width, heads=args.heads, ff_width=args.ff_width),

@@ -27,6 +27,7 @@ import numpy as np
 import torch
 
 from ..fileio import atomic_path
+from ..motion.humanml3d import FEATURE_DIM, canonical_windows_unchecked
 from .denoiser import Condition, PackedLayout, lengths_to_mask
 
 __all__ = ["FeatureCorpus", "load_corpus", "embed_captions", "pack_corpus", "WindowBatcher", "synthetic_corpus",
@@ -284,6 +285,11 @@ class WindowBatcher:
         device: where the frames live and batches are made.
         use_text: attach caption embeddings (clips without captions then have text masked off).
         use_actions: attach action labels.
+        canonical: give each window its own features (:func:`~warp_physdiff.motion.humanml3d.
+            canonical_windows`: its own floor, first facing and heading edges) instead of the
+            rows cut from the clip's features, so that every window starts as a clip starts.
+        facing_sigma: the corpus's heading smoothing [frames] (``features/meta.json``
+            ``facing_sigma``), used by ``canonical``.
 
     Every batch draws clips uniformly, a window length uniformly in
     ``[min(min_frames, T_i), min(max_frames, T_i)]`` and a start uniformly; features are
@@ -291,12 +297,20 @@ class WindowBatcher:
     """
 
     def __init__(self, corpus: FeatureCorpus, max_frames: int, min_frames: int = 40, device="cpu",
-                 use_text: bool = True, use_actions: bool = True) -> None:
+                 use_text: bool = True, use_actions: bool = True, canonical: bool = False,
+                 facing_sigma: float = 20.0) -> None:
         if min_frames < 1 or min_frames > max_frames:
             raise ValueError(f"min_frames: expected 1 to max_frames={max_frames}, got {min_frames}")
+        if not (np.isfinite(facing_sigma) and facing_sigma >= 0):
+            raise ValueError(f"facing_sigma: expected a number >= 0 of frames, got {facing_sigma!r}")
+        if canonical and corpus.mean.shape[0] != FEATURE_DIM:
+            raise ValueError(f"canonical: needs HumanML3D features ({FEATURE_DIM} per frame), the corpus has "
+                             f"{corpus.mean.shape[0]}")
         self.device = torch.device(device)
         self.max_frames, self.min_frames = int(max_frames), int(min_frames)
+        self.canonical, self.facing_sigma = bool(canonical), float(facing_sigma)
         mean, std = torch.from_numpy(corpus.mean), torch.from_numpy(corpus.std)
+        self.mean, self.std = mean.to(self.device), std.to(self.device)
         frames = torch.from_numpy(np.concatenate(corpus.features, 0))
         self.frames = ((frames - mean) / std).to(self.device)
         lens = np.array([len(f) for f in corpus.features], dtype=np.int64)
@@ -340,7 +354,7 @@ class WindowBatcher:
         ar = torch.arange(self.max_frames, device=dev)
         mask = lengths_to_mask(length, self.max_frames)
         idx = self.clip_start[clip, None] + start[:, None] + torch.minimum(ar[None, :], length[:, None] - 1)
-        x0 = self.frames[idx] * mask[..., None]
+        x0 = self._windows(idx, length) * mask[..., None]
         cond = Condition()
         if self.actions is not None:
             cond.action = self.actions[clip]
@@ -402,8 +416,11 @@ class WindowBatcher:
         host[0].fill(-1)
         host[0, slot_row, slot_col] = win
         host[1, slot_row, slot_col] = local
-        host[2, slot_row, slot_col] = np.where(local > 0, self._host_start[clip][win] + start[win] + local - 1, 0)
-        per_window = [clip]
+        if self.canonical:  # slots index the (B, max_frames) canonical windows
+            host[2, slot_row, slot_col] = np.where(local > 0, win * self.max_frames + local - 1, 0)
+        else:
+            host[2, slot_row, slot_col] = np.where(local > 0, self._host_start[clip][win] + start[win] + local - 1, 0)
+        per_window = [clip, self._host_start[clip] + start, length]
         if self.text_emb is not None:
             n = self._host_ncap[clip]
             pick = np.minimum((rng.random(B) * np.maximum(n, 1)).astype(np.int64), np.maximum(n - 1, 0))
@@ -414,14 +431,30 @@ class WindowBatcher:
         if dev.type == "cuda":
             idx, win_t = idx.pin_memory().to(dev, non_blocking=True), win_t.pin_memory().to(dev, non_blocking=True)
         layout = PackedLayout.from_segments(idx[0], idx[1])
-        x0 = self.frames[idx[2]] * layout.is_frame[..., None]
+        if self.canonical:
+            ar = torch.arange(self.max_frames, device=dev)
+            frame_idx = win_t[1, :, None] + torch.minimum(ar[None, :], win_t[2, :, None] - 1)
+            windows = self._windows(frame_idx, win_t[2]).reshape(B * self.max_frames, -1)
+            x0 = windows[idx[2]] * layout.is_frame[..., None]
+        else:
+            x0 = self.frames[idx[2]] * layout.is_frame[..., None]
         cond = Condition()
         if self.actions is not None:
             cond.action = self.actions[win_t[0]]
         if self.text_emb is not None:
-            cond.text_emb = self.text_emb[win_t[1]]
-            cond.text_mask = win_t[2].bool()
+            cond.text_emb = self.text_emb[win_t[3]]
+            cond.text_mask = win_t[4].bool()
         return x0, layout, cond
+
+    def _windows(self, idx: torch.Tensor, length: torch.Tensor) -> torch.Tensor:
+        """Normalised windows (B, max_frames, D) of the frames ``idx`` (B, max_frames) of windows
+        ``length`` (B,) long (repeated last row past the length): the rows themselves, or with
+        ``canonical`` each window's own features (zero past the length)."""
+        x = self.frames[idx]
+        if not self.canonical:
+            return x
+        raw = canonical_windows_unchecked(x * self.std + self.mean, length, self.facing_sigma)
+        return (raw - self.mean) / self.std
 
 
 def synthetic_corpus(num_clips: int = 64, frames: tuple[int, int] = (40, 300), dim: int = 263,

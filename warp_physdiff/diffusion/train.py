@@ -66,6 +66,13 @@ class TrainConfig:
     """Condition on action labels (the corpus's content names)."""
     min_frames: int = 40
     """Shortest random window in frames (2 s at 20 fps)."""
+    canonical_windows: bool = False
+    """Train on each window's own features (its own floor, first facing and heading edges, as a
+    clip's features start; :func:`~warp_physdiff.motion.humanml3d.canonical_windows`) instead of
+    rows cut from the clip's features; the validation windows likewise."""
+    facing_sigma: float = 20.0
+    """The corpus's heading smoothing [frames] (``features/meta.json`` ``facing_sigma``), for
+    ``canonical_windows``."""
     pack_tokens: int = 0
     """Slots per row of packed batches (>= max_frames + 1; 256 for 196) instead of padded windows (0 = off)."""
     val_every: int = 1000
@@ -118,6 +125,8 @@ class TrainConfig:
         if self.pack_tokens and self.pack_tokens < self.denoiser.max_frames + 1:
             raise ValueError(f"pack_tokens: expected 0 or at least max_frames + 1 = {self.denoiser.max_frames + 1}, "
                              f"got {self.pack_tokens}")
+        if not (math.isfinite(self.facing_sigma) and self.facing_sigma >= 0):
+            raise ValueError(f"facing_sigma: expected a number >= 0 of frames, got {self.facing_sigma!r}")
         if self.max_minutes < 0:
             raise ValueError(f"max_minutes: expected a number >= 0, got {self.max_minutes}")
 
@@ -376,14 +385,16 @@ def train_denoiser(cfg: TrainConfig) -> TrainResult:
     arch.text_dim = int(train.text_emb.shape[1]) if cfg.use_text else 0
     arch.num_actions = len(train.action_names) if cfg.use_actions else 0
     arch = DenoiserConfig.from_dict(arch.to_dict())
-    batcher = WindowBatcher(train, arch.max_frames, cfg.min_frames, device, cfg.use_text, cfg.use_actions)
+    batcher = WindowBatcher(train, arch.max_frames, cfg.min_frames, device, cfg.use_text, cfg.use_actions,
+                            cfg.canonical_windows, cfg.facing_sigma)
     try:
         val = load_corpus(cfg.corpus, "val", require_text=cfg.use_text) if cfg.val_every else None
     except ValueError:
         val = None
     if val is not None:
         val.mean, val.std = train.mean, train.std
-        val_batcher = WindowBatcher(val, arch.max_frames, cfg.min_frames, device, cfg.use_text, cfg.use_actions)
+        val_batcher = WindowBatcher(val, arch.max_frames, cfg.min_frames, device, cfg.use_text, cfg.use_actions,
+                                    cfg.canonical_windows, cfg.facing_sigma)
 
     torch.manual_seed(cfg.seed)
     model = MotionDenoiser(arch).to(device)

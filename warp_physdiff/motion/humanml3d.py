@@ -70,6 +70,7 @@ __all__ = [
     "recover_from_ric",
     "features_to_joints",
     "canonical_windows",
+    "canonical_windows_unchecked",
     "feature_rotations",
     "features_to_motion",
     "FeatureStats",
@@ -448,6 +449,14 @@ def canonical_windows(data, lengths, config: FeatureConfig = FeatureConfig()):
     if lengths.shape != (B,) or bool((lengths < 1).any()) or bool((lengths > L).any()):
         raise ValueError(f"lengths: expected ({B},) integers in 1..{L}, got {lengths.tolist()}")
     _check_features("data", data)
+    return canonical_windows_unchecked(data, lengths, config.facing_sigma)
+
+
+def canonical_windows_unchecked(data, lengths, facing_sigma: float):
+    """:func:`canonical_windows` without its input checks (which wait for the device): for a
+    training loop whose windows are valid by construction. ``lengths`` (B,) int64 on the data's
+    device."""
+    B, L, _ = data.shape
     ar = torch.arange(L, device=data.device)
     valid = ar[None, :] < lengths[:, None]  # (B, L)
     r_rot, _ = _root_rot_pos(data)
@@ -469,8 +478,8 @@ def canonical_windows(data, lengths, config: FeatureConfig = FeatureConfig()):
     pos = rot.quat_rotate(q0[:, None, None, :].expand(pos.shape[:-1] + (4,)), pos)
 
     forward = _facing_torch(pos)
-    if config.facing_sigma > 0:
-        forward = _gaussian_smooth_nearest(forward, config.facing_sigma, lengths)
+    if facing_sigma > 0:
+        forward = _gaussian_smooth_nearest(forward, facing_sigma, lengths)
     forward = forward / torch.linalg.norm(forward, dim=-1, keepdim=True).clamp_min(1e-9)
     yaw = -torch.atan2(forward[..., 0], forward[..., 2])
     yaw = torch.cat([torch.zeros_like(yaw[:, :1]), yaw[:, 1:]], 1)
