@@ -409,3 +409,29 @@ def test_canonical_windows_batcher_padded_and_packed():
     assert torch.all(pb[~layout.is_frame] == 0)
     with pytest.raises(ValueError, match="facing_sigma"):
         WindowBatcher(corpus, max_frames=64, canonical=True, facing_sigma=-1.0)
+
+
+def test_clip_start_fraction(tmp_path):
+    """clip_start_fraction=1 starts every window at its clip's first frame, padded and packed; 0.5
+    about half of them; out of [0, 1] is refused."""
+    corpus = load_corpus(write_corpus(tmp_path / "c", frames=(60, 120)), "train")
+    clips = [torch.from_numpy((c - corpus.mean) / corpus.std) for c in corpus.features]
+
+    def starts_at_zero(rows):
+        return any(len(c) >= len(rows) and torch.allclose(c[:len(rows)], rows, atol=1e-5) for c in clips)
+
+    b = WindowBatcher(corpus, max_frames=40, min_frames=10, clip_start_fraction=1.0)
+    x0, mask, _ = b.sample(32, torch.Generator().manual_seed(1))
+    assert all(starts_at_zero(x0[i, :int(mask[i].sum())]) for i in range(32))
+    px, layout, _ = b.sample_packed(16, 64, np.random.default_rng(2))
+    for w in range(16):
+        slots = (layout.segment == w) & layout.is_frame
+        assert starts_at_zero(px[slots][torch.argsort(layout.position[slots])])
+    half = WindowBatcher(corpus, max_frames=40, min_frames=10, clip_start_fraction=0.5)
+    x0, mask, _ = half.sample(200, torch.Generator().manual_seed(3))
+    share = np.mean([starts_at_zero(x0[i, :int(mask[i].sum())]) for i in range(200)])
+    assert 0.35 < share < 0.7
+    with pytest.raises(ValueError, match="clip_start_fraction"):
+        WindowBatcher(corpus, max_frames=40, clip_start_fraction=1.5)
+    with pytest.raises(ValueError, match="clip_start_fraction"):
+        TrainConfig(corpus="x", clip_start_fraction=-0.1)

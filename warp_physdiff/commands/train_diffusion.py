@@ -36,6 +36,8 @@ def register(sub) -> None:
                         "starts) instead of rows cut from the clip's features")
     p.add_argument("--facing-sigma", type=float, default=20.0,
                    help="the corpus's heading smoothing in frames (features/meta.json), for --canonical-windows")
+    p.add_argument("--clip-start-fraction", type=float, default=0.0,
+                   help="fraction of the windows that start at their clip's first frame (the rest uniformly)")
     p.add_argument("--no-text", action="store_true", help="train without text conditioning")
     p.add_argument("--no-actions", action="store_true", help="train without action labels")
     p.add_argument("--layers", type=int, default=8, help="transformer layers")
@@ -70,6 +72,7 @@ def run(args: argparse.Namespace) -> int:
         val_every=args.val_every, device=args.device, amp=not args.no_amp, compile=args.compile,
         compile_mode=args.compile_mode, pack_tokens=args.pack_tokens,
         canonical_windows=args.canonical_windows, facing_sigma=args.facing_sigma,
+        clip_start_fraction=args.clip_start_fraction,
         use_text=not args.no_text, use_actions=not args.no_actions, seed=args.seed, resume=not args.no_resume, init_from=args.init_from,
         progress=not args.no_progress,
         denoiser=DenoiserConfig(layers=args.layers, width=args.width, heads=args.heads, ff_width=args.ff_width),

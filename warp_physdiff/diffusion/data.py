@@ -290,6 +290,9 @@ class WindowBatcher:
             rows cut from the clip's features, so that every window starts as a clip starts.
         facing_sigma: the corpus's heading smoothing [frames] (``features/meta.json``
             ``facing_sigma``), used by ``canonical``.
+        clip_start_fraction: fraction of the windows that start at their clip's first frame (the
+            rest start uniformly). MDM's HumanML3D loader trains on whole clips, which begin where
+            the captured motion begins, and the evaluation's real motions are clip beginnings.
 
     Every batch draws clips uniformly, a window length uniformly in
     ``[min(min_frames, T_i), min(max_frames, T_i)]`` and a start uniformly; features are
@@ -298,9 +301,12 @@ class WindowBatcher:
 
     def __init__(self, corpus: FeatureCorpus, max_frames: int, min_frames: int = 40, device="cpu",
                  use_text: bool = True, use_actions: bool = True, canonical: bool = False,
-                 facing_sigma: float = 20.0) -> None:
+                 facing_sigma: float = 20.0, clip_start_fraction: float = 0.0) -> None:
         if min_frames < 1 or min_frames > max_frames:
             raise ValueError(f"min_frames: expected 1 to max_frames={max_frames}, got {min_frames}")
+        if not (0.0 <= clip_start_fraction <= 1.0):
+            raise ValueError(f"clip_start_fraction: expected a number in [0, 1], got {clip_start_fraction!r}")
+        self.clip_start_fraction = float(clip_start_fraction)
         if not (np.isfinite(facing_sigma) and facing_sigma >= 0):
             raise ValueError(f"facing_sigma: expected a number >= 0 of frames, got {facing_sigma!r}")
         if canonical and corpus.mean.shape[0] != FEATURE_DIM:
@@ -351,6 +357,8 @@ class WindowBatcher:
         lo = T.clamp_max(self.min_frames)
         length = lo + (rand(batch_size) * (hi - lo + 1)).long().clamp_max(hi - lo)
         start = (rand(batch_size) * (T - length + 1)).long().clamp_max(T - length)
+        if self.clip_start_fraction > 0:  # no extra draw otherwise: the batches of earlier runs stay the same
+            start = torch.where(rand(batch_size) < self.clip_start_fraction, 0, start)
         ar = torch.arange(self.max_frames, device=dev)
         mask = lengths_to_mask(length, self.max_frames)
         idx = self.clip_start[clip, None] + start[:, None] + torch.minimum(ar[None, :], length[:, None] - 1)
@@ -395,6 +403,8 @@ class WindowBatcher:
         hi, lo = np.minimum(T, self.max_frames), np.minimum(T, self.min_frames)
         length = lo + np.minimum((rng.random(B) * (hi - lo + 1)).astype(np.int64), hi - lo)
         start = np.minimum((rng.random(B) * (T - length + 1)).astype(np.int64), T - length)
+        if self.clip_start_fraction > 0:
+            start = np.where(rng.random(B) < self.clip_start_fraction, 0, start)
         need = length + 1
         # First fit, longest window first (1 ms for 256 windows, 4 ms for 1024 on a slow shared core).
         row_of, off_of, free = np.empty(B, np.int64), np.empty(B, np.int64), np.empty(B, np.int64)

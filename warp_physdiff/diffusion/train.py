@@ -73,6 +73,10 @@ class TrainConfig:
     facing_sigma: float = 20.0
     """The corpus's heading smoothing [frames] (``features/meta.json`` ``facing_sigma``), for
     ``canonical_windows``."""
+    clip_start_fraction: float = 0.0
+    """Fraction of the training windows that start at their clip's first frame, the rest uniformly
+    (MDM trains on whole HumanML3D clips, which begin where the captured motion begins; the
+    validation windows are drawn as in earlier runs, uniformly)."""
     pack_tokens: int = 0
     """Slots per row of packed batches (>= max_frames + 1; 256 for 196) instead of padded windows (0 = off)."""
     val_every: int = 1000
@@ -127,6 +131,8 @@ class TrainConfig:
                              f"got {self.pack_tokens}")
         if not (math.isfinite(self.facing_sigma) and self.facing_sigma >= 0):
             raise ValueError(f"facing_sigma: expected a number >= 0 of frames, got {self.facing_sigma!r}")
+        if not (0.0 <= self.clip_start_fraction <= 1.0):
+            raise ValueError(f"clip_start_fraction: expected a number in [0, 1], got {self.clip_start_fraction!r}")
         if self.max_minutes < 0:
             raise ValueError(f"max_minutes: expected a number >= 0, got {self.max_minutes}")
 
@@ -386,7 +392,7 @@ def train_denoiser(cfg: TrainConfig) -> TrainResult:
     arch.num_actions = len(train.action_names) if cfg.use_actions else 0
     arch = DenoiserConfig.from_dict(arch.to_dict())
     batcher = WindowBatcher(train, arch.max_frames, cfg.min_frames, device, cfg.use_text, cfg.use_actions,
-                            cfg.canonical_windows, cfg.facing_sigma)
+                            cfg.canonical_windows, cfg.facing_sigma, cfg.clip_start_fraction)
     try:
         val = load_corpus(cfg.corpus, "val", require_text=cfg.use_text) if cfg.val_every else None
     except ValueError:
