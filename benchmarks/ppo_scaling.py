@@ -40,7 +40,7 @@ def _run(a: argparse.Namespace) -> None:
     from warp_physdiff.imitation.library import MotionLibrary
     from warp_physdiff.imitation.reward import RewardConfig
     from warp_physdiff.imitation.training import torch_device
-    from warp_physdiff.policy import Args, init_distributed, shutdown_distributed, train
+    from warp_physdiff.policy import Args, exit_process, init_distributed, shutdown_distributed, train
 
     world = init_distributed(a.backend) if "RANK" in os.environ else None
     W = world.world_size if world is not None else 1
@@ -62,7 +62,7 @@ def _run(a: argparse.Namespace) -> None:
         shutdown_distributed()
     wall = time.perf_counter() - t0
     if rank != 0:
-        return
+        exit_process(0)
     timed = metrics[a.warmup:]
     if not timed:
         raise ValueError(f"--epochs: expected more than --warmup = {a.warmup}, got {a.epochs}")
@@ -85,6 +85,8 @@ def _run(a: argparse.Namespace) -> None:
     if a.results:
         with open(a.results, "a") as f:
             f.write(json.dumps(row) + "\n")
+    if world is not None:
+        exit_process(0)  # a finished rank skips the teardown where gloo now and then aborts
 
 
 def _report(path: str) -> None:

@@ -4,7 +4,7 @@ See :mod:`.trainer` for the env interface PPO trains.
 """
 
 from .checkpoint import latest_checkpoint, load_checkpoint, save_checkpoint
-from .distributed import Distributed, init_distributed, local_share, shutdown_distributed
+from .distributed import Distributed, exit_process, init_distributed, local_share, shutdown_distributed
 from .losses import gae, policy_loss, value_loss
 from .networks import ActorCritic, GaussianPolicy, ValueNetwork, gaussian_log_prob
 from .normalizer import ObsNormalizer
@@ -16,5 +16,5 @@ __all__ = [
     "ActorCritic", "GaussianPolicy", "ValueNetwork", "gaussian_log_prob", "ObsNormalizer",
     "RolloutStorage", "gae", "policy_loss", "value_loss",
     "save_checkpoint", "load_checkpoint", "latest_checkpoint",
-    "Distributed", "init_distributed", "shutdown_distributed", "local_share",
+    "Distributed", "init_distributed", "shutdown_distributed", "exit_process", "local_share",
 ]

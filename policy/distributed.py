@@ -27,13 +27,14 @@ may round differently) and sums are grouped differently.
 from __future__ import annotations
 
 import os
+import sys
 from dataclasses import dataclass
-from typing import Any
+from typing import Any, NoReturn
 
 import torch
 import torch.distributed as dist
 
-__all__ = ["Distributed", "init_distributed", "shutdown_distributed", "local_share"]
+__all__ = ["Distributed", "init_distributed", "shutdown_distributed", "exit_process", "local_share"]
 
 
 @dataclass(frozen=True)
@@ -122,6 +123,21 @@ def shutdown_distributed() -> None:
     """Leave the job (destroy the default process group) if one was joined."""
     if dist.is_available() and dist.is_initialized():
         dist.destroy_process_group()
+
+
+def exit_process(code: int = 0) -> NoReturn:
+    """End this rank of a finished job now: leave the job, flush stdout and stderr, exit with ``code``.
+
+    The interpreter's teardown is skipped (``os._exit``; ``atexit`` handlers do not run), so call it
+    last, with every file written and closed. With torch 2.13 on CPU a gloo rank that ends
+    normally now and then aborts in that teardown, after ``destroy_process_group`` and with no
+    Python frame left ("terminate called without an active exception"; about 1 run in 10 to 30 of
+    a two-rank job on two cores), and torchrun then reports the finished job as failed.
+    """
+    shutdown_distributed()
+    sys.stdout.flush()
+    sys.stderr.flush()
+    os._exit(int(code))
 
 
 def local_share(idx: torch.Tensor, rank: int, local_envs: int, world_size: int) -> torch.Tensor:

@@ -15,7 +15,6 @@ from __future__ import annotations
 
 import argparse
 import dataclasses
-import os
 import sys
 from pathlib import Path
 
@@ -24,7 +23,7 @@ import torch
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 
 from ppo_point_mass import PointMassEnv  # noqa: E402
-from warp_physdiff.policy import Args, init_distributed, shutdown_distributed, train  # noqa: E402
+from warp_physdiff.policy import Args, exit_process, init_distributed, train  # noqa: E402
 
 _MASK = 0xFFFFFFFF
 
@@ -116,15 +115,8 @@ def main() -> int:
         for k, v in results.items():
             torch.save(v, out / f"{k}.pt")
     world.barrier()
-    shutdown_distributed()
     return 0
 
 
 if __name__ == "__main__":
-    code = main()
-    # Skip the interpreter's teardown: with torch 2.13 on CPU, a gloo rank now and then aborts
-    # there ("terminate called without an active exception", no Python frame left; about 1 run in
-    # 10 to 30 on two cores), after its work is done and its results are written.
-    sys.stdout.flush()
-    sys.stderr.flush()
-    os._exit(code)
+    exit_process(main())  # leaves the job and skips the teardown where a gloo rank now and then aborts

@@ -174,3 +174,16 @@ def test_init_distributed_needs_torchrun_environment(monkeypatch):
         init_distributed("gloo")
     with pytest.raises(ValueError, match="backend"):
         init_distributed("mpi")
+
+
+def test_exit_process_flushes_and_skips_the_teardown():
+    code = ("import atexit, sys\n"
+            "from warp_physdiff.policy import exit_process\n"
+            "atexit.register(lambda: print('teardown ran'))\n"
+            "print('out', end='')\n"
+            "sys.stderr.write('err')\n"
+            "exit_process(3)\n"
+            "print('after')\n")
+    p = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=120)
+    assert p.returncode == 3
+    assert p.stdout == "out" and p.stderr.endswith("err")  # flushed; neither atexit nor the next line ran

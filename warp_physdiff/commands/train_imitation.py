@@ -81,7 +81,7 @@ def run(a: argparse.Namespace) -> int:
     from ..imitation.reward import RewardConfig
     from ..imitation.training import train_imitation
     from ..fileio import check_writable_folder
-    from ..policy import init_distributed, shutdown_distributed
+    from ..policy import exit_process, init_distributed, shutdown_distributed
 
     check_writable_folder(a.out, "--out")
     args = Args(seed=a.seed, epochs=a.epochs, num_steps=a.num_steps, minibatch_size=a.minibatch_size,
@@ -105,10 +105,11 @@ def run(a: argparse.Namespace) -> int:
                               resume=a.resume, world=world, init_from=a.init_from)
     finally:
         shutdown_distributed()
-    if world is not None and not world.is_main:
-        return 0
-    last = res.metrics[-1] if res.metrics else {}
-    print(f"epochs done: {res.epoch}; checkpoint: {res.checkpoint}; "
-          f"mean reward {last.get('charts/mean_reward', float('nan')):.4f}; "
-          f"env steps/s {last.get('charts/env_steps_per_s', float('nan')):.0f}")
+    if world is None or world.is_main:
+        last = res.metrics[-1] if res.metrics else {}
+        print(f"epochs done: {res.epoch}; checkpoint: {res.checkpoint}; "
+              f"mean reward {last.get('charts/mean_reward', float('nan')):.4f}; "
+              f"env steps/s {last.get('charts/env_steps_per_s', float('nan')):.0f}")
+    if world is not None:
+        exit_process(0)  # a finished rank skips the teardown where gloo now and then aborts
     return 0
